@@ -1,0 +1,30 @@
+# One-command entry points; each bootstraps .venv itself (see scripts/bootstrap.sh).
+PY := .venv/bin/python
+JOBS ?= 2
+
+.PHONY: venv demo test test-slow lint format bench
+
+venv:
+	@bash scripts/bootstrap.sh
+
+demo: venv
+	$(PY) -m sb3_initsets.cli main
+
+test: venv
+	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
+	$(PY) -m pytest -n $(JOBS) -m "not slow" -q
+
+test-slow: venv
+	$(PY) -m pytest -m slow -q
+
+lint: venv
+	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
+
+format: venv
+	$(PY) -m ruff format .
+	$(PY) -m ruff check --fix .
+
+bench: venv
+	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done

@@ -1,0 +1,25 @@
+"""sb3_initsets: initiation-set learners, SB3 glue, RainbowDQN, skill chaining and experiments.
+
+Heavy submodules (torch, stable-baselines3) load lazily on first attribute access so that
+``import sb3_initsets`` stays cheap.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__version__ = "0.1.0"
+
+# public name -> module that defines it
+_LAZY: dict[str, str] = {
+    "RainbowDQN": "sb3_initsets.rainbow",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'sb3_initsets' has no attribute {name!r}")

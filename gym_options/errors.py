@@ -1,0 +1,35 @@
+"""Errors raised by gym_options, and helpers that make their messages actionable."""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+from collections.abc import Iterable
+from types import ModuleType
+
+from gymnasium.error import DependencyNotInstalled
+
+__all__ = ["Error", "suggest", "require"]
+
+
+class Error(Exception):
+    """Base class of gym_options' own errors (bad values raise ValueError/TypeError subclasses too)."""
+
+
+def suggest(name: str, choices: Iterable[str]) -> str:
+    """Return a ' Did you mean ...?' hint for ``name`` among ``choices`` (empty if none is close)."""
+    close = difflib.get_close_matches(name, list(choices), n=3, cutoff=0.5)
+    if not close:
+        return ""
+    return " Did you mean " + " or ".join(repr(c) for c in close) + "?"
+
+
+def require(module: str, extra: str) -> ModuleType:
+    """Import ``module`` or raise DependencyNotInstalled naming the pip extra that provides it."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as e:
+        raise DependencyNotInstalled(
+            f"{module} is required for this feature and is not installed; "
+            f'run pip install "initsets[{extra}]"'
+        ) from e

@@ -1,0 +1,152 @@
+"""OptionExecution: one episode is one rollout of one option from one start state."""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from gym_options.domain import find_domain
+from gym_options.errors import suggest
+from gym_options.wrappers.samplers import TaskSampler, make_sampler
+
+__all__ = ["OptionExecution"]
+
+_RESET_KEYS = ("option", "start_state", "goal")
+
+
+class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.RecordConstructorArgs):
+    """Option-execution view of an options domain, for training goal-conditioned option policies.
+
+    Each ``reset`` picks an option o and a start state s0 (from the sampler, or from
+    ``reset(options={"option": o, "start_state": i, "goal": g})``), restores s0 and draws
+    g ~ beta_o. Observations are HER-style dicts: ``observation`` (the domain's observation),
+    ``achieved_goal`` and ``desired_goal``.
+
+    - ``terminated`` when beta_o holds (success, reward 1.0) or the domain reports a failure
+      (e.g. a lost life, reward 0.0);
+    - ``truncated`` after the option's horizon H (failure);
+    - ``info`` carries ``option``, ``start_state``, ``is_success`` and the domain's
+      ``task_reward``.
+
+    ``compute_reward(achieved_goal, desired_goal, info)`` is vectorised, so SB3's
+    HerReplayBuffer relabels with it.
+
+    Args:
+        env: an options domain (or a wrapper stack containing one).
+        sampler: ``"round_robin"`` (default), ``"uniform"``, ``"fixed"`` or a TaskSampler.
+        horizon: overrides every option's horizon H when given.
+
+    Example:
+        >>> import gymnasium as gym, gym_options
+        >>> env = gym.make("InitSet-FourRooms-Symbolic-v0")
+        >>> obs, info = env.reset(seed=0, options={"option": "top_left", "start_state": 0})
+        >>> sorted(obs), info["option"], info["start_state"]
+        (['achieved_goal', 'desired_goal', 'observation'], 0, 0)
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        *,
+        sampler: str | TaskSampler = "round_robin",
+        horizon: int | None = None,
+    ) -> None:
+        domain = find_domain(env)
+        if not domain.options:
+            raise ValueError(f"{type(domain).__name__} has no options; add one with add_option()")
+        if horizon is not None and (not isinstance(horizon, (int, np.integer)) or horizon < 1):
+            raise ValueError(f"horizon must be a positive int or None, got {horizon!r}")
+        gym.utils.RecordConstructorArgs.__init__(self, sampler=sampler, horizon=horizon)
+        super().__init__(env)
+        self.domain = domain
+        self.sampler = make_sampler(sampler)
+        self.horizon_override = horizon
+        self.observation_space = spaces.Dict(
+            {
+                "observation": env.observation_space,
+                "achieved_goal": domain.goal_space,
+                "desired_goal": domain.goal_space,
+            }
+        )
+        self.option = 0
+        self.start_state: int = -1
+        self.goal = domain.options[0].sample_goal(np.random.default_rng(0))
+        self._horizon = 1
+        self._t = 0
+
+    @property
+    def n_options(self) -> int:
+        return len(self.domain.options)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        if seed is not None:
+            super().reset(seed=seed)  # seeds the domain's np_random; real reset follows
+            self.sampler.restart()
+        options = options or {}
+        unknown = [k for k in options if k not in _RESET_KEYS]
+        if unknown:
+            raise ValueError(
+                f"Unknown reset option {unknown[0]!r}; OptionExecution accepts {list(_RESET_KEYS)}."
+                f"{suggest(unknown[0], _RESET_KEYS)}"
+            )
+        d = self.domain
+        rng = d.np_random
+        o, s = None, None
+        if "option" not in options or "start_state" not in options:
+            o, s = self.sampler.sample(rng, len(d.options), len(d.start_states))
+        o = d.option_index(options.get("option", o))
+        s = options.get("start_state", s)
+        obs, info = self.env.reset(options={"start_state": s} if s is not None else None)
+        option = d.options[o]
+        goal = options.get("goal")
+        goal = option.sample_goal(rng) if goal is None else self._check_goal(goal)
+        self.option, self.goal = o, goal
+        self.start_state = int(info.get("start_state", -1))
+        self._horizon = self.horizon_override or option.horizon
+        self._t = 0
+        info["option"] = o
+        info["is_success"] = False
+        obs_dict = {
+            "observation": obs,
+            "achieved_goal": d.achieved_goal(),
+            "desired_goal": goal.copy(),
+        }
+        return obs_dict, info
+
+    def _check_goal(self, goal: Any) -> np.ndarray:
+        g = np.asarray(goal, dtype=np.float32)
+        shape = self.domain.goal_space.shape
+        if g.shape != shape:
+            raise ValueError(
+                f"goal has shape {g.shape}, expected {shape} (the goal space {self.domain.goal_space})"
+            )
+        return g.copy()
+
+    def step(self, action: Any) -> tuple[dict[str, Any], SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, task_reward, term, trunc, info = self.env.step(action)
+        self._t += 1
+        d = self.domain
+        success = d.termination(self.option, self.goal)
+        terminated = success or term or d.failed()
+        truncated = not terminated and (trunc or self._t >= self._horizon)
+        info["task_reward"] = task_reward
+        info["option"] = self.option
+        info["start_state"] = self.start_state
+        info["is_success"] = success
+        obs_dict = {
+            "observation": obs,
+            "achieved_goal": d.achieved_goal(),
+            "desired_goal": self.goal.copy(),
+        }
+        return obs_dict, 1.0 if success else 0.0, terminated, truncated, info
+
+    def compute_reward(
+        self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None
+    ) -> np.ndarray:
+        """Vectorised sparse reward: 1.0 where the goal is reached, else 0.0 (HER-compatible)."""
+        return np.asarray(self.domain.goal_reached(achieved_goal, desired_goal), dtype=np.float32)

@@ -174,7 +174,7 @@ def find_domain(env: gym.Env) -> OptionsDomain:
             e = e.env
             continue
         raise TypeError(
-            f"{type(env).__name__} is not an options env: no OptionsDomain in its wrapper stack. "
+            f"{env} is not an options env: no OptionsDomain in its wrapper stack. "
             "Wrap a plain env with gym_options.OptionsEnv(env, options, ...) first."
         )
 

@@ -1,0 +1,29 @@
+"""Shared test helpers."""
+
+from __future__ import annotations
+
+import warnings
+from contextlib import contextmanager
+
+import gymnasium as gym
+from gymnasium.utils.env_checker import check_env
+
+
+@contextmanager
+def warnings_as_errors():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        yield
+
+
+def strict_check_env(env: gym.Env) -> None:
+    """gymnasium's check_env with every warning an error.
+
+    On a wrapped env gymnasium always warns that it "is different from the unwrapped version";
+    that advisory message alone is filtered when checking a wrapper stack.
+    """
+    with warnings_as_errors():
+        check_env(env.unwrapped, skip_render_check=False)
+        if env is not env.unwrapped:
+            warnings.filterwarnings("ignore", message=".*is different from the unwrapped version.*")
+            check_env(env)

@@ -1,0 +1,132 @@
+"""InitSet-FourRooms: layout, start states, options, rendering and ground-truth reachability."""
+
+from __future__ import annotations
+
+import re
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import gym_options
+from gym_options.domains.four_rooms import ROOM_CENTRES, FourRoomsEnv
+from tests.conftest import strict_check_env
+
+IDS = ["InitSet-FourRooms-v0", "InitSet-FourRooms-Symbolic-v0"]
+
+
+@pytest.fixture(scope="module")
+def sym() -> gym.Env:
+    return gym.make("InitSet-FourRooms-Symbolic-v0")
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_check_env(env_id: str) -> None:
+    strict_check_env(gym.make(env_id))
+    sb3_check_env(gym.make(env_id))
+
+
+def test_layout_and_start_states(sym: gym.Env) -> None:
+    d: FourRoomsEnv = sym.unwrapped
+    free = d.free
+    # walls on the border and on x = 9 and y = 9, except one doorway per inner wall segment
+    assert not free[0, :].any() and not free[:, 0].any() and not free[18, :].any()
+    assert free[9, :].sum() == 2 and free[:, 9].sum() == 2
+    assert len(d.start_states) == 260 == free.sum()
+    for name, cell in ROOM_CENTRES.items():
+        assert free[cell], name
+    labels = {s.label for s in d.start_states}
+    assert len(labels) == 260
+
+
+def test_reset_to_every_start_state(sym: gym.Env) -> None:
+    d: FourRoomsEnv = sym.unwrapped
+    for i, snap in enumerate(d.start_states):
+        obs, info = sym.reset(options={"option": 0, "start_state": i})
+        assert info["start_state"] == i
+        assert d.agent_cell == snap.state.agent_pos and d.sim.agent_dir == 0
+        x, y = snap.state.agent_pos
+        np.testing.assert_allclose(obs["observation"], [x / 18, y / 18, 0.0], atol=1e-7)
+        np.testing.assert_allclose(obs["achieved_goal"], [x / 18, y / 18], atol=1e-7)
+
+
+def test_layout_is_fixed_and_seed_configurable() -> None:
+    a, b = FourRoomsEnv(obs_type="symbolic"), FourRoomsEnv(obs_type="symbolic")
+    np.testing.assert_array_equal(a.free, b.free)
+    c = FourRoomsEnv(obs_type="symbolic", layout_seed=3)
+    assert not np.array_equal(a.free, c.free)
+    with pytest.raises(ValueError, match=re.escape("Snapshot from another env")):
+        c.set_state(a.start_states[0])
+
+
+def test_bfs_controller_reaches_centre_iff_path_within_horizon(sym: gym.Env) -> None:
+    """From every start state, BFS succeeds exactly when the shortest path fits in H, on that step."""
+    d: FourRoomsEnv = sym.unwrapped
+    H = d.options[0].horizon
+    for o, (name, cell) in enumerate(ROOM_CENTRES.items()):
+        dist = d.distances_to(cell)
+        for i, snap in enumerate(d.start_states):
+            x, y = snap.state.agent_pos
+            need = int(dist[x, y, 0])
+            obs, info = sym.reset(options={"option": name, "start_state": i})
+            steps, terminated, truncated, success = 0, False, False, False
+            while not (terminated or truncated):
+                xyd = np.array([[*d.agent_cell, d.sim.agent_dir]])
+                obs, r, terminated, truncated, info = sym.step(int(d.greedy_actions(dist, xyd)[0]))
+                steps += 1
+                success = info["is_success"]
+                assert r == (1.0 if success else 0.0)
+            if need <= H:
+                # a rollout that starts on the centre succeeds on its first step (a turn in place)
+                assert success and terminated and not truncated and steps == max(need, 1), (o, i)
+            else:
+                assert not success and truncated and steps == H, (o, i, need, steps)
+
+
+def test_image_observation_matches_minigrid_render() -> None:
+    rgb = FourRoomsEnv(obs_type="rgb", render_mode="rgb_array")
+    gray = FourRoomsEnv(obs_type="grayscale")
+    obs_rgb, _ = rgb.reset(options={"start_state": 17})
+    obs_gray, _ = gray.reset(options={"start_state": 17})
+    full = rgb.render()  # MiniGrid's own full-grid rendering, 19 * 8 pixels
+    assert full.shape == (152, 152, 3)
+    idx = np.arange(84) * 152 // 84
+    np.testing.assert_array_equal(obs_rgb, full[np.ix_(idx, idx)])
+    expect = (full[np.ix_(idx, idx)].astype(np.float32) @ [0.299, 0.587, 0.114]).round()
+    np.testing.assert_array_equal(obs_gray[..., 0], expect.astype(np.uint8))
+    # the agent is visible: moving it changes the frame
+    obs2, *_ = gray.step(2)
+    obs3, *_ = gray.step(0)
+    assert not np.array_equal(obs2, obs3)
+
+
+def test_options_and_goals(sym: gym.Env) -> None:
+    d = sym.unwrapped
+    assert d.option_names == list(ROOM_CENTRES)
+    for o, cell in zip(d.options, ROOM_CENTRES.values()):
+        np.testing.assert_allclose(o.sample_goal(d.np_random), np.array(cell) / 18)
+        assert o.horizon == 50
+
+
+def test_bad_input() -> None:
+    with pytest.raises(
+        ValueError,
+        match=re.escape(
+            "Unknown obs_type 'symbolc'; choose from ['grayscale', 'rgb', 'symbolic']. Did you mean 'symbolic'?"
+        ),
+    ):
+        FourRoomsEnv(obs_type="symbolc")
+    with pytest.raises(TypeError, match=re.escape("layout_seed must be an int, got 1.5")):
+        FourRoomsEnv(layout_seed=1.5)
+    with pytest.raises(
+        ValueError, match=re.escape("render_mode must be None or 'rgb_array', got 'human'")
+    ):
+        FourRoomsEnv(render_mode="human")
+    with pytest.raises(
+        ValueError,
+        match=re.escape(
+            "Unknown env id 'InitSet-FourRoom-v0'. Did you mean 'InitSet-FourRooms-v0'"
+        ),
+    ):
+        gym_options.make("InitSet-FourRoom-v0")

@@ -2,13 +2,13 @@
 PY := .venv/bin/python
 JOBS ?= 2
 
-.PHONY: venv demo test test-slow lint format bench
+.PHONY: venv run test test-slow lint format bench
 
 venv:
 	@bash scripts/bootstrap.sh
 
-demo: venv
-	$(PY) -m sb3_initsets.cli main
+run: venv
+	$(PY) -m sb3_initsets.cli demo
 
 test: venv
 	$(PY) -m ruff check .

@@ -153,6 +153,15 @@ class FourRoomsEnv(gym.Env, OptionsDomain):
         diff = np.abs(np.asarray(achieved) - np.asarray(desired))
         return np.all(diff < 0.5 / (SIZE - 1), axis=-1)
 
+    def termination(self, option: int | Option, goal: np.ndarray) -> bool:
+        opt = option if isinstance(option, Option) else self.options[option]
+        if opt.termination is not None:
+            return bool(opt.termination(self, goal))
+        # scalar fast path of goal_reached (this runs on every step of every rollout)
+        x, y = self.sim.agent_pos
+        gx, gy = goal.tolist()
+        return abs(x - gx * (SIZE - 1)) < 0.5 and abs(y - gy * (SIZE - 1)) < 0.5
+
     def state_key(self) -> tuple[int, int, int]:
         x, y = self.sim.agent_pos
         return int(x), int(y), int(self.sim.agent_dir)

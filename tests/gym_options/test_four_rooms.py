@@ -60,10 +60,12 @@ def test_layout_is_fixed_and_seed_configurable() -> None:
         c.set_state(a.start_states[0])
 
 
-def test_bfs_controller_reaches_centre_iff_path_within_horizon(sym: gym.Env) -> None:
+@pytest.mark.parametrize("H", [50, 12])
+def test_bfs_controller_reaches_centre_iff_path_within_horizon(H: int) -> None:
     """From every start state, BFS succeeds exactly when the shortest path fits in H, on that step."""
+    sym = gym_options.OptionExecution(FourRoomsEnv(obs_type="symbolic", horizon=H))
     d: FourRoomsEnv = sym.unwrapped
-    H = d.options[0].horizon
+    n_far = 0
     for o, (name, cell) in enumerate(ROOM_CENTRES.items()):
         dist = d.distances_to(cell)
         for i, snap in enumerate(d.start_states):
@@ -81,7 +83,10 @@ def test_bfs_controller_reaches_centre_iff_path_within_horizon(sym: gym.Env) -> 
                 # a rollout that starts on the centre succeeds on its first step (a turn in place)
                 assert success and terminated and not truncated and steps == max(need, 1), (o, i)
             else:
+                n_far += 1
                 assert not success and truncated and steps == H, (o, i, need, steps)
+    # H = 50 reaches every centre from every cell; H = 12 leaves most pairs out of reach
+    assert (n_far == 0) if H == 50 else (n_far > 500)
 
 
 def test_image_observation_matches_minigrid_render() -> None:

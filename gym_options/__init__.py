@@ -58,6 +58,10 @@ _ENVS: dict[str, tuple[str, dict]] = {
     ),
     "InitSet-MontezumaRevenge-v0": ("gym_options.domains.montezuma:MontezumaRevengeEnv", {}),
     "InitSet-AntMediumMaze-v0": ("gym_options.domains.ant_maze:AntMediumMazeEnv", {}),
+    "InitSet-AntMediumMaze-Eval-v0": (
+        "gym_options.domains.ant_maze:AntMediumMazeEnv",
+        {"eval_mode": True},
+    ),
     "InitSet-Door-v0": ("gym_options.domains.manipulation:DoorEnv", {}),
     "InitSet-Lever-v0": ("gym_options.domains.manipulation:LeverEnv", {}),
     "InitSet-Slide-v0": ("gym_options.domains.manipulation:SlideEnv", {}),

@@ -15,6 +15,8 @@ from gym_options.wrappers.samplers import TaskSampler, make_sampler
 __all__ = ["OptionExecution"]
 
 _RESET_KEYS = ("option", "start_state", "goal")
+#: reward conventions: "sparse" 1 on success / 0 otherwise; "negative" 0 on success / -1 otherwise.
+REWARD_TYPES = ("sparse", "negative")
 
 
 class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.RecordConstructorArgs):
@@ -26,7 +28,8 @@ class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
     ``achieved_goal`` and ``desired_goal``.
 
     - ``terminated`` when beta_o holds (success, reward 1.0) or the domain reports a failure
-      (e.g. a lost life, reward 0.0);
+      (e.g. a lost life, reward 0.0); with ``reward_type="negative"`` the rewards are 0.0 on
+      success and -1.0 on every other step (the -1/0 task reward of the paper's Ant Maze);
     - ``truncated`` after the option's horizon H (failure);
     - ``info`` carries ``option``, ``start_state``, ``is_success`` and the domain's
       ``task_reward``.
@@ -38,6 +41,8 @@ class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
         env: an options domain (or a wrapper stack containing one).
         sampler: ``"round_robin"`` (default), ``"uniform"``, ``"fixed"`` or a TaskSampler.
         horizon: overrides every option's horizon H when given.
+        reward_type: ``"sparse"`` (default; 1/0) or ``"negative"`` (0 on success, else -1);
+            ``compute_reward`` follows the same convention.
 
     Example:
         >>> import gymnasium as gym, gym_options
@@ -53,17 +58,26 @@ class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
         *,
         sampler: str | TaskSampler = "round_robin",
         horizon: int | None = None,
+        reward_type: str = "sparse",
     ) -> None:
         domain = find_domain(env)
         if not domain.options:
             raise ValueError(f"{type(domain).__name__} has no options; add one with add_option()")
         if horizon is not None and (not isinstance(horizon, (int, np.integer)) or horizon < 1):
             raise ValueError(f"horizon must be a positive int or None, got {horizon!r}")
-        gym.utils.RecordConstructorArgs.__init__(self, sampler=sampler, horizon=horizon)
+        if reward_type not in REWARD_TYPES:
+            raise ValueError(
+                f"Unknown reward_type {reward_type!r}; choose from {list(REWARD_TYPES)}."
+                f"{suggest(str(reward_type), REWARD_TYPES)}"
+            )
+        gym.utils.RecordConstructorArgs.__init__(
+            self, sampler=sampler, horizon=horizon, reward_type=reward_type
+        )
         super().__init__(env)
         self.domain = domain
         self.sampler = make_sampler(sampler)
         self.horizon_override = horizon
+        self.reward_type = reward_type
         self.observation_space = spaces.Dict(
             {
                 "observation": env.observation_space,
@@ -143,10 +157,13 @@ class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
             "achieved_goal": d.achieved_goal(),
             "desired_goal": self.goal.copy(),
         }
-        return obs_dict, 1.0 if success else 0.0, terminated, truncated, info
+        reward = float(success) - (1.0 if self.reward_type == "negative" else 0.0)
+        return obs_dict, reward, terminated, truncated, info
 
     def compute_reward(
         self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None
     ) -> np.ndarray:
-        """Vectorised sparse reward: 1.0 where the goal is reached, else 0.0 (HER-compatible)."""
-        return np.asarray(self.domain.goal_reached(achieved_goal, desired_goal), dtype=np.float32)
+        """Vectorised reward (HER-compatible): 1/0 where the goal is reached/not (``"sparse"``),
+        0/-1 with ``reward_type="negative"``."""
+        r = np.asarray(self.domain.goal_reached(achieved_goal, desired_goal), dtype=np.float32)
+        return r - 1.0 if self.reward_type == "negative" else r

@@ -1,0 +1,283 @@
+"""Tiny options domains for tests, docs and smoke-training (exact answers, fast steps).
+
+Description:
+    ``SlipperyChainEnv``: a 1-D chain of ``n_states`` cells; cell 0 is a pit (the rollout
+    fails there), the agent starts in cells 1..n-1 and moves left (0) or right (1); with
+    probability ``slip`` it moves the other way. Moving right from the last cell stays put.
+    Option success probabilities under any fixed policy are computed exactly by
+    :meth:`SlipperyChainEnv.success_probabilities` (a linear solve), so learned initiation
+    values can be checked against the truth.
+
+    ``PointMassEnv``: a point in ``[-1, 1]^dim`` moved by ``step_size * action``
+    (continuous actions, for TD3/SAC), with one option per corner (``dim=2``) or end
+    (``dim=1``).
+
+Action Space:
+    Chain: ``Discrete(2)`` (0 left, 1 right). Point mass: ``Box(-1, 1, (dim,), float32)``.
+
+Observation:
+    Chain: one-hot ``Box(0, 1, (n_states,), float32)``. Point mass: the position,
+    ``Box(-1, 1, (dim,), float32)``.
+
+Goals:
+    Chain: ``cell / (n_states - 1)`` in ``Box(0, 1, (1,))``, reached on that cell.
+    Point mass: positions; reached within ``goal_tolerance`` (Euclidean).
+
+Options:
+    Chain (H = ``horizon``, default 100): ``reach_end`` (the last cell) and ``reach_middle``
+    (cell ``n_states // 2``). Point mass (H = 30): ``corner_{i}`` at ``+-0.8`` per axis.
+
+Start states S0:
+    Chain: cells 1..n-1. Point mass: a ``5 ** dim`` grid over ``[-0.8, 0.8]^dim``.
+
+Rewards / Termination:
+    The domains have no task reward and never terminate by themselves; the chain reports
+    ``failed()`` in the pit. The option views (:func:`make_chain`, :func:`make_point_mass`
+    wrap in :class:`~gym_options.wrappers.OptionExecution`) add success and the horizon.
+
+Registered Configurations:
+    ``InitSet-ToyChain-v0`` and ``InitSet-ToyPointMass-v0`` (registered when this module is
+    imported; ``gym.make("sb3_initsets.learners.toy_envs:InitSet-ToyChain-v0")`` imports it),
+    both returning the option-execution view, like every ``InitSet-*`` id.
+
+Snapshots hold the position only: the chain's slip draws come from the env's ``np_random``,
+which a restore deliberately does not rewind (so repeated rollouts from one start state are
+independent, as the Monte Carlo ground truth needs).
+
+Example:
+    >>> env = make_chain(n_states=6, slip=0.2)
+    >>> obs, info = env.reset(seed=0, options={"option": "reach_end", "start_state": 0})
+    >>> obs["observation"].argmax(), env.unwrapped.success_probabilities()[0, 1].round(3)
+    (1, 0.751)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.envs.registration import WrapperSpec, register, registry
+
+from gym_options.domain import OptionsDomain
+from gym_options.options import Option
+from gym_options.snapshots.base import Snapshot
+
+__all__ = ["SlipperyChainEnv", "PointMassEnv", "make_chain", "make_point_mass", "TOY_ENV_IDS"]
+
+_VIEW = WrapperSpec("OptionExecution", "gym_options.wrappers.option_execution:OptionExecution", {})
+_UNIFORM = WrapperSpec(
+    "OptionExecution",
+    "gym_options.wrappers.option_execution:OptionExecution",
+    {"sampler": "uniform"},
+)
+TOY_ENV_IDS = ("InitSet-ToyChain-v0", "InitSet-ToyPointMass-v0")
+
+
+class SlipperyChainEnv(gym.Env, OptionsDomain):
+    metadata = {"render_modes": []}
+
+    def __init__(self, *, n_states: int = 8, slip: float = 0.2, horizon: int = 100) -> None:
+        if (
+            isinstance(n_states, bool)
+            or not isinstance(n_states, (int, np.integer))
+            or n_states < 3
+        ):
+            raise ValueError(f"n_states must be an int >= 3, got {n_states!r}")
+        if not 0.0 <= slip < 0.5:
+            raise ValueError(f"slip must be in [0, 0.5), got {slip}")
+        self.n_states, self.slip = int(n_states), float(slip)
+        self.observation_space = spaces.Box(0.0, 1.0, (self.n_states,), np.float32)
+        self.action_space = spaces.Discrete(2)
+        self.goal_space = spaces.Box(0.0, 1.0, (1,), np.float32)
+        self.snapshot_domain = f"SlipperyChain(n_states={self.n_states}, slip={self.slip})"
+        last, mid = self.n_states - 1, self.n_states // 2
+        self.options = [
+            Option("reach_end", goal=[1.0], horizon=horizon, info={"cell": last}),
+            Option("reach_middle", goal=[mid / last], horizon=horizon, info={"cell": mid}),
+        ]
+        self.start_states = [
+            Snapshot(self.snapshot_domain, s, label=f"cell {s}") for s in range(1, self.n_states)
+        ]
+        self.pos = 1
+
+    # -- contract --------------------------------------------------------------------------
+    def achieved_goal(self) -> np.ndarray:
+        return np.array([self.pos / (self.n_states - 1)], np.float32)
+
+    def goal_reached(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        d = np.abs(np.asarray(achieved) - np.asarray(desired))
+        return np.all(d < 0.5 / (self.n_states - 1), axis=-1)
+
+    def failed(self) -> bool:
+        return self.pos == 0
+
+    def state_key(self) -> int:
+        return int(self.pos)
+
+    def _capture(self) -> int:
+        return int(self.pos)
+
+    def _restore(self, state: int) -> None:
+        if not 1 <= int(state) < self.n_states:
+            raise ValueError(f"chain cell must be in 1..{self.n_states - 1}, got {state!r}")
+        self.pos = int(state)
+
+    # -- gymnasium -------------------------------------------------------------------------
+    def _obs(self) -> np.ndarray:
+        o = np.zeros(self.n_states, np.float32)
+        o[self.pos] = 1.0
+        return o
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        snap, idx = self._parse_reset_options(options, self.np_random)
+        self._restore(snap.state)
+        return self._obs(), {"start_state": idx}
+
+    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        if not self.action_space.contains(action):
+            raise ValueError(f"action must be 0 (left) or 1 (right), got {action!r}")
+        move = 1 if int(action) == 1 else -1
+        if self.np_random.random() < self.slip:
+            move = -move
+        if self.pos > 0:  # the pit is absorbing
+            self.pos = min(self.pos + move, self.n_states - 1)
+        return self._obs(), 0.0, False, False, {}
+
+    # -- ground truth ----------------------------------------------------------------------
+    def toward_goal_policy(self, obs: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """The fixed option policy: step toward the goal cell (vectorised over a batch)."""
+        pos = np.asarray(obs).reshape(-1, self.n_states).argmax(1)
+        cell = np.rint(np.asarray(goal).reshape(-1) * (self.n_states - 1)).astype(np.int64)
+        return (pos < cell).astype(np.int64)
+
+    def success_probabilities(
+        self,
+        policy: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+        gamma: float = 1.0,
+    ) -> np.ndarray:
+        """Exact V^pi(s, g_o) = E[gamma^(T-1) 1{success}] for every option and cell, ``[O, n]``.
+
+        Rollouts are treated as unbounded (the horizon cut-off bootstraps, as the IVF does).
+        Pit and goal cells get 0 and 1. ``policy`` defaults to :meth:`toward_goal_policy`.
+        """
+        policy = policy or self.toward_goal_policy
+        n = self.n_states
+        eye = np.eye(n, dtype=np.float32)
+        out = np.zeros((len(self.options), n))
+        for k, opt in enumerate(self.options):
+            goal_cell = int(opt.info["cell"])
+            acts = policy(eye, np.repeat(opt.goal[None], n, 0))
+            A, b = np.eye(n), np.zeros(n)
+            for s in range(1, n):
+                if s == goal_cell:
+                    continue
+                move = 1 if acts[s] == 1 else -1
+                for m, p in ((move, 1.0 - self.slip), (-move, self.slip)):
+                    s2 = min(s + m, n - 1)
+                    if s2 == goal_cell:
+                        b[s] += p
+                    elif s2 != 0:
+                        A[s, s2] -= gamma * p
+            v = np.linalg.solve(A, b)
+            v[goal_cell] = 1.0
+            out[k] = v
+        return out
+
+
+class PointMassEnv(gym.Env, OptionsDomain):
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        *,
+        dim: int = 2,
+        step_size: float = 0.1,
+        goal_tolerance: float = 0.15,
+        horizon: int = 30,
+    ) -> None:
+        if dim not in (1, 2):
+            raise ValueError(f"dim must be 1 or 2, got {dim!r}")
+        if step_size <= 0 or goal_tolerance <= 0:
+            raise ValueError(
+                f"step_size and goal_tolerance must be > 0, got {step_size} and {goal_tolerance}"
+            )
+        self.dim, self.step_size, self.goal_tolerance = (
+            int(dim),
+            float(step_size),
+            float(goal_tolerance),
+        )
+        box = spaces.Box(-1.0, 1.0, (self.dim,), np.float32)
+        self.observation_space, self.action_space, self.goal_space = box, box, box
+        self.snapshot_domain = f"PointMass(dim={self.dim})"
+        corners = (
+            np.array(np.meshgrid(*[[-0.8, 0.8]] * self.dim, indexing="ij")).reshape(self.dim, -1).T
+        )
+        self.options = [
+            Option(f"corner_{i}", goal=c, horizon=horizon) for i, c in enumerate(corners)
+        ]
+        grid = np.array(np.meshgrid(*[np.linspace(-0.8, 0.8, 5)] * self.dim, indexing="ij"))
+        grid = grid.reshape(self.dim, -1).T.astype(np.float32)
+        self.start_states = [
+            Snapshot(self.snapshot_domain, p.copy(), label=str(np.round(p, 2).tolist()))
+            for p in grid
+        ]
+        self.pos = np.zeros(self.dim, np.float32)
+
+    def achieved_goal(self) -> np.ndarray:
+        return self.pos.copy()
+
+    def goal_reached(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        d = np.asarray(achieved, np.float32) - np.asarray(desired, np.float32)
+        return np.linalg.norm(d, axis=-1) < self.goal_tolerance
+
+    def _capture(self) -> np.ndarray:
+        return self.pos.copy()
+
+    def _restore(self, state: np.ndarray) -> None:
+        s = np.asarray(state, np.float32)
+        if s.shape != (self.dim,):
+            raise ValueError(f"point-mass state must have shape ({self.dim},), got {s.shape}")
+        self.pos = np.clip(s, -1.0, 1.0).astype(np.float32)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        snap, idx = self._parse_reset_options(options, self.np_random)
+        self._restore(snap.state)
+        return self.pos.copy(), {"start_state": idx}
+
+    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        a = np.clip(np.asarray(action, np.float32).reshape(self.dim), -1.0, 1.0)
+        self.pos = np.clip(self.pos + self.step_size * a, -1.0, 1.0).astype(np.float32)
+        return self.pos.copy(), 0.0, False, False, {}
+
+
+def make_chain(**kwargs: Any) -> gym.Env:
+    """``gym.make("InitSet-ToyChain-v0", **kwargs)``: the chain's option-execution view."""
+    return gym.make(TOY_ENV_IDS[0], **kwargs)
+
+
+def make_point_mass(**kwargs: Any) -> gym.Env:
+    """``gym.make("InitSet-ToyPointMass-v0", **kwargs)`` (uniform option/start sampling)."""
+    return gym.make(TOY_ENV_IDS[1], **kwargs)
+
+
+if TOY_ENV_IDS[0] not in registry:
+    register(
+        TOY_ENV_IDS[0],
+        entry_point="sb3_initsets.learners.toy_envs:SlipperyChainEnv",
+        additional_wrappers=(_VIEW,),
+    )
+if TOY_ENV_IDS[1] not in registry:
+    register(
+        TOY_ENV_IDS[1],
+        entry_point="sb3_initsets.learners.toy_envs:PointMassEnv",
+        additional_wrappers=(_UNIFORM,),
+    )

@@ -8,6 +8,13 @@ from contextlib import contextmanager
 import gymnasium as gym
 from gymnasium.utils.env_checker import check_env
 
+try:  # two xdist workers on two cores: torch's own thread pool only oversubscribes
+    import torch
+
+    torch.set_num_threads(1)
+except ImportError:  # pragma: no cover - torch is the sb3 extra
+    pass
+
 
 @contextmanager
 def warnings_as_errors():

@@ -35,6 +35,7 @@ Registered Configurations:
 
 from __future__ import annotations
 
+import functools
 from collections import deque
 from typing import Any, SupportsFloat
 
@@ -63,25 +64,32 @@ OBS_TYPES = ("grayscale", "rgb", "symbolic")
 TILE = 8
 IMG = 84
 _GRAY = np.array([0.299, 0.587, 0.114], dtype=np.float32)
+_DIRS = [tuple(int(v) for v in d) for d in DIR_VEC]
+# rendered frames are shared by every env of a layout: (layout_seed, obs_type) -> {(x, y, dir): img}
+_FRAMES: dict[tuple[int, str], dict[tuple[int, int, int], np.ndarray]] = {}
+_BACKGROUNDS: dict[int, np.ndarray] = {}
 
 
-def _make_sim(layout_seed: int) -> Any:
+@functools.lru_cache(maxsize=8)
+def _layout(layout_seed: int) -> tuple[Any, np.ndarray]:
+    """MiniGrid's FourRooms grid for ``layout_seed`` with its goal removed, and the free-cell map.
+
+    The grid is shared, read-only, by every env with this layout: nothing in FourRooms can change
+    it (no objects to pick up, drop or toggle).
+    """
     minigrid = require("minigrid.envs", "minigrid")
-
-    class _FourRoomsSim(minigrid.FourRoomsEnv):
-        """MiniGrid FourRooms without the goal object or MiniGrid's egocentric observation."""
-
-        def gen_obs(self) -> None:  # our domain builds its own observation
-            return None
-
-    sim = _FourRoomsSim(max_steps=2**62)
+    sim = minigrid.FourRoomsEnv(max_steps=2**62)
     sim.reset(seed=layout_seed)
+    free = np.zeros((SIZE, SIZE), dtype=bool)
     for x in range(SIZE):
         for y in range(SIZE):
             cell = sim.grid.get(x, y)
             if cell is not None and cell.type == "goal":
                 sim.grid.set(x, y, None)
-    return sim
+                cell = None
+            free[x, y] = cell is None
+    free.flags.writeable = False
+    return sim.grid, free
 
 
 class FourRoomsEnv(gym.Env, OptionsDomain):
@@ -107,7 +115,12 @@ class FourRoomsEnv(gym.Env, OptionsDomain):
         self.obs_type = obs_type
         self.layout_seed = int(layout_seed)
         self.render_mode = render_mode
-        self.sim = _make_sim(self.layout_seed)
+        self.grid, self.free = _layout(self.layout_seed)
+        # MiniGrid's agent state, under MiniGrid's attribute names (MiniGridBackend reads them)
+        self.agent_pos: tuple[int, int] = (1, 1)
+        self.agent_dir = 0
+        self.step_count = 0
+        self.carrying = None
         self.backend = MiniGridBackend(static_grid=True)
         self.snapshot_domain = f"InitSet-FourRooms(layout_seed={self.layout_seed})"
         self.action_space = spaces.Discrete(7 if full_action_space else 3)
@@ -123,11 +136,6 @@ class FourRoomsEnv(gym.Env, OptionsDomain):
             )
             for name, c in ROOM_CENTRES.items()
         ]
-        # walls as a bool map indexed [x, y]; free = can stand there
-        self.free = np.zeros((SIZE, SIZE), dtype=bool)
-        for x in range(SIZE):
-            for y in range(SIZE):
-                self.free[x, y] = self.sim.grid.get(x, y) is None
         cells = [(x, y) for y in range(SIZE) for x in range(SIZE) if self.free[x, y]]
         self.start_states = [
             Snapshot(
@@ -135,18 +143,17 @@ class FourRoomsEnv(gym.Env, OptionsDomain):
             )
             for x, y in cells
         ]
-        self._frames: dict[tuple[int, int, int], np.ndarray] = {}
-        self._background: np.ndarray | None = None
+        self._frames = _FRAMES.setdefault((self.layout_seed, obs_type), {})
         self._rows = (np.arange(IMG) * (SIZE * TILE) // IMG).astype(np.intp)
 
     # -- options-domain contract -------------------------------------------------------------
     @property
     def agent_cell(self) -> tuple[int, int]:
-        p = self.sim.agent_pos
+        p = self.agent_pos
         return int(p[0]), int(p[1])
 
     def achieved_goal(self) -> np.ndarray:
-        x, y = self.sim.agent_pos
+        x, y = self.agent_pos
         return np.array((x / (SIZE - 1), y / (SIZE - 1)), dtype=np.float32)
 
     def goal_reached(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
@@ -158,22 +165,23 @@ class FourRoomsEnv(gym.Env, OptionsDomain):
         if opt.termination is not None:
             return bool(opt.termination(self, goal))
         # scalar fast path of goal_reached (this runs on every step of every rollout)
-        x, y = self.sim.agent_pos
+        x, y = self.agent_pos
         gx, gy = goal.tolist()
         return abs(x - gx * (SIZE - 1)) < 0.5 and abs(y - gy * (SIZE - 1)) < 0.5
 
     def state_key(self) -> tuple[int, int, int]:
-        x, y = self.sim.agent_pos
-        return int(x), int(y), int(self.sim.agent_dir)
+        x, y = self.agent_pos
+        return int(x), int(y), int(self.agent_dir)
 
     def _capture(self) -> MiniGridState:
-        return self.backend.capture(self.sim)
+        return self.backend.capture(self)
 
     def _restore(self, state: MiniGridState) -> None:
         x, y = state.agent_pos
         if not (0 <= x < SIZE and 0 <= y < SIZE and self.free[x, y]):
             raise ValueError(f"cannot restore the agent into non-empty cell {state.agent_pos}")
-        self.backend.restore(self.sim, state)
+        self.backend.restore(self, state)
+        self.agent_pos = (int(x), int(y))
 
     # -- gymnasium API ---------------------------------------------------------------------
     def reset(
@@ -185,15 +193,27 @@ class FourRoomsEnv(gym.Env, OptionsDomain):
         return self._observe(), {"start_state": idx}
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        self.sim.step(action)
+        # MiniGrid's own dynamics for this grid (a test checks them step for step against
+        # MiniGridEnv.step): turn, or move forward into a free cell; pickup/drop/toggle/done
+        # have nothing to act on in FourRooms. Done here because MiniGridEnv.step costs ~3x.
+        a = int(action)
+        self.step_count += 1
+        if a == 0:
+            self.agent_dir = (self.agent_dir - 1) % 4
+        elif a == 1:
+            self.agent_dir = (self.agent_dir + 1) % 4
+        elif a == 2:
+            dx, dy = _DIRS[self.agent_dir]
+            x, y = self.agent_pos[0] + dx, self.agent_pos[1] + dy
+            if self.free[x, y]:
+                self.agent_pos = (x, y)
         return self._observe(), 0.0, False, False, {}
 
     def _observe(self) -> np.ndarray:
-        sim = self.sim
+        x, y = self.agent_pos
         if self.obs_type == "symbolic":
-            x, y = sim.agent_pos
-            return np.array((x / (SIZE - 1), y / (SIZE - 1), sim.agent_dir / 3), dtype=np.float32)
-        key = (int(sim.agent_pos[0]), int(sim.agent_pos[1]), int(sim.agent_dir))
+            return np.array((x / (SIZE - 1), y / (SIZE - 1), self.agent_dir / 3), dtype=np.float32)
+        key = (x, y, self.agent_dir)
         frame = self._frames.get(key)
         if frame is None:
             frame = self._frames[key] = self._draw(*key)
@@ -202,9 +222,12 @@ class FourRoomsEnv(gym.Env, OptionsDomain):
     def _full_frame(self, x: int, y: int, d: int) -> np.ndarray:
         """MiniGrid's full-grid rendering (tile size 8, no highlight) with the agent at (x, y, d)."""
         grid_mod = require("minigrid.core.grid", "minigrid")
-        if self._background is None:
-            self._background = self.sim.grid.render(TILE, agent_pos=(-1, -1), agent_dir=None)
-        img = self._background.copy()
+        background = _BACKGROUNDS.get(self.layout_seed)
+        if background is None:
+            background = _BACKGROUNDS[self.layout_seed] = self.grid.render(
+                TILE, agent_pos=(-1, -1), agent_dir=None
+            )
+        img = background.copy()
         img[y * TILE : (y + 1) * TILE, x * TILE : (x + 1) * TILE] = grid_mod.Grid.render_tile(
             None, agent_dir=d, highlight=False, tile_size=TILE
         )

@@ -30,7 +30,9 @@ class ControllerResult:
         head = f"{'option':14s}" + "".join(f"{n:>12s}" for n in names)
         lines = [head, "-" * len(head)]
         for o, opt in enumerate(self.options):
-            lines.append(f"{opt:14s}" + "".join(f"{self.success[n][:, o].mean():12.3f}" for n in names))
+            lines.append(
+                f"{opt:14s}" + "".join(f"{self.success[n][:, o].mean():12.3f}" for n in names)
+            )
         lines.append(f"{'all':14s}" + "".join(f"{self.success[n].mean():12.3f}" for n in names))
         return "\n".join(lines)
 
@@ -60,14 +62,18 @@ def _lockstep(d: FourRoomsEnv, policy: str, rng: np.random.Generator) -> np.ndar
         fx, fy = x + DIR_VEC[dd, 0], y + DIR_VEC[dd, 1]
         fwd = (a == 2) & d.free[fx, fy] & live
         xyd[fwd, 0], xyd[fwd, 1] = fx[fwd], fy[fwd]
-        xyd[:, 2] = np.where(live & (a == 0), (dd - 1) % 4, np.where(live & (a == 1), (dd + 1) % 4, dd))
+        xyd[:, 2] = np.where(
+            live & (a == 0), (dd - 1) % 4, np.where(live & (a == 1), (dd + 1) % 4, dd)
+        )
         hit = live & np.all(xyd[:, :2] == goal_xy, axis=1)
         success |= hit
         done |= hit
     return success.reshape(n0, n_opt)
 
 
-def four_rooms_controller_success(*, seed: int = 0, check_with_env: bool = True) -> ControllerResult:
+def four_rooms_controller_success(
+    *, seed: int = 0, check_with_env: bool = True
+) -> ControllerResult:
     """Success of BFS and random controllers from every start state for every option.
 
     The batched grid rollout is cross-checked against the real option-execution view for a
@@ -82,14 +88,18 @@ def four_rooms_controller_success(*, seed: int = 0, check_with_env: bool = True)
     )
     if check_with_env:
         dist = [d.distances_to(tuple(o.info["cell"])) for o in d.options]
-        for k in np.random.default_rng(seed).choice(len(d.start_states) * len(d.options), 40, replace=False):
+        for k in np.random.default_rng(seed).choice(
+            len(d.start_states) * len(d.options), 40, replace=False
+        ):
             s0, o = divmod(int(k), len(d.options))
             env.reset(options={"option": o, "start_state": s0})
             for _ in range(d.options[o].horizon):
-                a = d.greedy_actions(dist[o], np.array([[*d.agent_cell, d.sim.agent_dir]]))[0]
+                a = d.greedy_actions(dist[o], np.array([[*d.agent_cell, d.agent_dir]]))[0]
                 _, _, term, trunc, info = env.step(int(a))
                 if term or trunc:
                     break
             if info["is_success"] != result.success["bfs"][s0, o]:
-                raise RuntimeError(f"batched BFS rollout disagrees with the env at s0={s0}, option={o}")
+                raise RuntimeError(
+                    f"batched BFS rollout disagrees with the env at s0={s0}, option={o}"
+                )
     return result

@@ -45,7 +45,7 @@ def test_reset_to_every_start_state(sym: gym.Env) -> None:
     for i, snap in enumerate(d.start_states):
         obs, info = sym.reset(options={"option": 0, "start_state": i})
         assert info["start_state"] == i
-        assert d.agent_cell == snap.state.agent_pos and d.sim.agent_dir == 0
+        assert d.agent_cell == snap.state.agent_pos and d.agent_dir == 0
         x, y = snap.state.agent_pos
         np.testing.assert_allclose(obs["observation"], [x / 18, y / 18, 0.0], atol=1e-7)
         np.testing.assert_allclose(obs["achieved_goal"], [x / 18, y / 18], atol=1e-7)
@@ -74,7 +74,7 @@ def test_bfs_controller_reaches_centre_iff_path_within_horizon(H: int) -> None:
             obs, info = sym.reset(options={"option": name, "start_state": i})
             steps, terminated, truncated, success = 0, False, False, False
             while not (terminated or truncated):
-                xyd = np.array([[*d.agent_cell, d.sim.agent_dir]])
+                xyd = np.array([[*d.agent_cell, d.agent_dir]])
                 obs, r, terminated, truncated, info = sym.step(int(d.greedy_actions(dist, xyd)[0]))
                 steps += 1
                 success = info["is_success"]
@@ -135,3 +135,37 @@ def test_bad_input() -> None:
         ),
     ):
         gym_options.make("InitSet-FourRoom-v0")
+
+
+@pytest.mark.parametrize("full", [False, True])
+def test_dynamics_match_minigrid_step_for_step(full: bool) -> None:
+    """Our step equals MiniGridEnv.step on the same layout, over a long random action sequence."""
+    import minigrid  # noqa: F401
+
+    ours = FourRoomsEnv(obs_type="symbolic", full_action_space=full)
+    ref = gym.make("MiniGrid-FourRooms-v0", max_steps=10**9).unwrapped
+    ref.reset(seed=0)
+    np.testing.assert_array_equal(
+        [
+            [ref.grid.get(x, y) is None or ref.grid.get(x, y).type == "goal" for y in range(19)]
+            for x in range(19)
+        ],
+        ours.free,
+    )
+    rng = np.random.default_rng(0)
+    for i in rng.choice(len(ours.start_states), 20, replace=False):
+        ours.reset(options={"start_state": int(i)})
+        ref.agent_pos, ref.agent_dir = ours.agent_pos, 0
+        for a in rng.integers(0, ours.action_space.n, 200):
+            if (
+                a == 2
+                and ref.grid.get(*ref.front_pos) is not None
+                and ref.grid.get(*ref.front_pos).type == "goal"
+            ):
+                continue  # MiniGrid's own goal object ends its episode; ours has no goal object
+            ours.step(a)
+            ref.step(a)
+            assert (
+                ours.agent_cell == tuple(int(v) for v in ref.agent_pos)
+                and ours.agent_dir == ref.agent_dir
+            )

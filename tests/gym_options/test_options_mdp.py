@@ -20,7 +20,7 @@ class BFSPolicy:
 
     def __call__(self, obs: dict) -> int:
         cell = tuple(int(v) for v in np.rint(obs["desired_goal"] * 18))
-        xyd = np.array([[*self.d.agent_cell, self.d.sim.agent_dir]])
+        xyd = np.array([[*self.d.agent_cell, self.d.agent_dir]])
         return int(self.d.greedy_actions(self.dist[cell], xyd)[0])
 
 
@@ -34,7 +34,7 @@ def test_option_step_runs_to_termination() -> None:
     obs, ret, term, trunc, info = env.step(i)
     assert info["option_success"] and info["duration"] == expected
     assert d.agent_cell == (5, 5) and ret == 0.0  # FourRooms has no task reward
-    np.testing.assert_allclose(obs, [5 / 18, 5 / 18, d.sim.agent_dir / 3])
+    np.testing.assert_allclose(obs, [5 / 18, 5 / 18, d.agent_dir / 3])
 
 
 def test_unreachable_option_stops_at_horizon() -> None:

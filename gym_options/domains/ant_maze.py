@@ -61,6 +61,7 @@ Registered Configurations:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, SupportsFloat
 
@@ -196,30 +197,54 @@ def wall_overlap(xy: np.ndarray, radius: float = TORSO_RADIUS) -> np.ndarray:
     return np.any(hit, axis=-1) | outside
 
 
+def _wall_hit(x: float, y: float, radius: float) -> tuple[int, int] | None:
+    """The wall cell a disc of ``radius`` at paper-frame (x, y) overlaps (None: clear); scalar."""
+    ci, cj = math.floor((y + 1.5 * CELL) / CELL), math.floor((x + 1.5 * CELL) / CELL)
+    best, best_gap = None, math.inf
+    for i in (ci - 1, ci, ci + 1):
+        for j in (cj - 1, cj, cj + 1):
+            if not (0 <= i < len(MEDIUM_MAZE) and 0 <= j < len(MEDIUM_MAZE[0])):
+                continue
+            if not MEDIUM_MAZE[i][j]:
+                continue
+            x0, y0 = CELL * (j - 1.5), CELL * (i - 1.5)
+            if radius > 0:
+                gx = max(x0 - x, 0.0, x - x0 - CELL)
+                gy = max(y0 - y, 0.0, y - y0 - CELL)
+                gap = math.hypot(gx, gy)
+                hit = gap < radius
+            else:
+                gap, hit = 0.0, x0 < x < x0 + CELL and y0 < y < y0 + CELL
+            if hit and gap < best_gap:
+                best, best_gap = (i, j), gap
+    return best
+
+
 def _check_xy(xy: Any, radius: float) -> np.ndarray:
-    try:
-        p = np.asarray(xy, dtype=np.float64)
-    except (TypeError, ValueError):
-        p = np.array([np.nan])
-    if p.shape != (2,) or not np.all(np.isfinite(p)):
+    x = y = math.nan
+    if isinstance(xy, (tuple, list, np.ndarray)) and np.shape(xy) == (2,):
+        try:
+            x, y = float(xy[0]), float(xy[1])
+        except (TypeError, ValueError):
+            pass
+    if not (math.isfinite(x) and math.isfinite(y)):
         raise ValueError(f"xy must be a finite (x, y) pair in the paper frame, got {xy!r}")
-    x, y = (float(v) for v in p)
     lo, hi = EXTENT
     if not (lo <= x <= hi and lo <= y <= hi):
         raise ValueError(
             f"xy=({x:g}, {y:g}) (paper frame) is outside the maze: x and y must lie in "
             f"[{lo:g}, {hi:g}] (open space is within [-2, 22])"
         )
-    if wall_overlap(p, radius):
-        gap = np.maximum(np.maximum(_WALL_LO - p, p - _WALL_HI), 0.0)
-        i, j = _WALLS[int(np.argmin(np.hypot(gap[:, 0], gap[:, 1])))]
+    cell = _wall_hit(x, y, radius)
+    if cell is not None:
+        i, j = cell
         torso = f"the ant's torso (radius {radius:g}) overlaps" if radius > 0 else "in"
         raise ValueError(
             f"xy=({x:g}, {y:g}) (paper frame) is inside a wall: {torso} wall cell "
             f"(row {i}, column {j}) of the maze; choose a point in an open cell "
             "(env.unwrapped.cell_centres lists their centres)"
         )
-    return p
+    return np.array([x, y])
 
 
 class AntMediumMazeEnv(gym.Env, OptionsDomain):
@@ -332,7 +357,8 @@ class AntMediumMazeEnv(gym.Env, OptionsDomain):
     def _restore(self, state: MujocoState) -> None:
         if not isinstance(state, MujocoState):
             raise TypeError(f"expected a MujocoState, got {type(state).__name__}: {state!r}")
-        _check_xy(to_paper_frame(state.qpos[:2]), radius=0.0)
+        q = state.qpos
+        _check_xy((float(q[0]) + OFFSET, OFFSET - float(q[1])), radius=0.0)
         self.backend.restore(self.ant, state)
 
     def snapshot_at(self, xy: Any, *, label: str | None = None) -> Snapshot:
@@ -344,7 +370,7 @@ class AntMediumMazeEnv(gym.Env, OptionsDomain):
         """
         p = _check_xy(xy, radius=TORSO_RADIUS)
         qpos = self._rest.qpos.copy()
-        qpos[:2] = from_paper_frame(p)
+        qpos[0], qpos[1] = p[0] - OFFSET, OFFSET - p[1]  # from_paper_frame
         state = self._rest.replace(qpos=qpos)
         return Snapshot(self.snapshot_domain, state, label=label or f"({p[0]:g}, {p[1]:g})")
 

@@ -27,6 +27,7 @@ controls as they happen to be, so replays agree only up to solver tolerance.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from typing import Any
 
@@ -66,8 +67,21 @@ def _spec_value(spec: int | str) -> int:
     return int(spec)
 
 
+#: per-model cache of layouts (a compiled model's sizes never change); weak, so models can go.
+_LAYOUTS: weakref.WeakKeyDictionary[Any, dict[int, tuple[tuple[str, int, int], ...]]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
 def _layout(model: Any, spec: int) -> tuple[tuple[str, int, int], ...]:
     """(name, start, stop) of every component of ``spec``, in MuJoCo's order (by bit value)."""
+    per_model = _LAYOUTS.setdefault(model, {})
+    if spec not in per_model:
+        per_model[spec] = _compute_layout(model, spec)
+    return per_model[spec]
+
+
+def _compute_layout(model: Any, spec: int) -> tuple[tuple[str, int, int], ...]:
     mj = _mujoco()
     names = {
         int(v): n[len("mjSTATE_") :].lower()

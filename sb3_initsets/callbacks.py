@@ -1,0 +1,425 @@
+"""Stable-Baselines3 callbacks that learn initiation sets while an option policy trains.
+
+Classes:
+    IVFCallback: collects every transition of the option-execution view, relabelled with the
+        initiation cumulant (c = ``info["is_success"]``), into the IVF's own replay and runs
+        TD(0) updates at a configurable ratio; logs under ``initiation/``; exposes ``.ivf``.
+    InitiationClassifierCallback: one initiation classifier per option fitted from finished
+        rollouts (binary, or Equation-1 weighted by an IVF).
+
+Both need no arguments: in ``_init_callback`` they read the spaces from the model and the
+number of options from the env (``VecEnv.get_attr("n_options")``, which the
+:class:`~gym_options.wrappers.OptionExecution` view that ``gym.make("InitSet-...")`` returns
+provides). The IVF's state is the Dict observation without ``desired_goal`` (``observation``
+and ``achieved_goal``), its goal is ``desired_goal``; with a Box action space it sees SB3's
+scaled actions in [-1, 1] (what the replay buffer stores and the actor outputs).
+
+Learner state saves beside the model: give ``save_path`` (e.g. ``"run/model.ivf.pt"``); the
+callback writes it when ``learn`` ends and, when it exists, loads it at the next
+``_init_callback``, so ``model.save`` + ``DQN.load`` + ``learn(..., reset_num_timesteps=False)``
+with a new callback continues where training stopped.
+
+Example:
+    >>> import gymnasium as gym, gym_options
+    >>> from stable_baselines3 import DQN
+    >>> model = DQN("MultiInputPolicy", gym.make("InitSet-FourRooms-Symbolic-v0"),
+    ...             learning_starts=50, seed=0)
+    >>> cb = IVFCallback()
+    >>> _ = model.learn(200, callback=cb)
+    >>> cb.ivf.size, cb.ivf.n_updates > 0
+    (200, True)
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_initsets.learners.classifiers import InitiationClassifier
+from sb3_initsets.learners.ivf import IVF
+
+__all__ = ["IVFCallback", "InitiationClassifierCallback", "option_spaces", "n_options_of"]
+
+_KEYS = ("achieved_goal", "desired_goal", "observation")
+
+
+def option_spaces(observation_space: spaces.Space, owner: str) -> tuple[spaces.Dict, spaces.Box]:
+    """Split the option-execution Dict space into (state space, goal space)."""
+    if not isinstance(observation_space, spaces.Dict) or not set(_KEYS) <= set(
+        observation_space.spaces
+    ):
+        raise TypeError(
+            f"{owner} needs the option-execution view's Dict observation with keys "
+            f"{list(_KEYS)}, got {observation_space}"
+        )
+    goal = observation_space["desired_goal"]
+    if not isinstance(goal, spaces.Box) or len(goal.shape) != 1:
+        raise TypeError(f"{owner} needs a 1-D Box desired_goal space, got {goal}")
+    state = spaces.Dict({k: s for k, s in observation_space.spaces.items() if k != "desired_goal"})
+    return state, goal
+
+
+def n_options_of(env: VecEnv | None, owner: str) -> int:
+    """Number of options of the (first) env behind a VecEnv, via ``get_attr("n_options")``."""
+    if env is None:
+        raise ValueError(f"{owner} needs a model with an env (model.get_env() is None)")
+    try:
+        n = env.get_attr("n_options", indices=[0])[0]
+    except AttributeError as e:
+        raise TypeError(
+            f"{owner}: the training env has no options (no 'n_options' attribute in its wrapper "
+            "stack); train on an option-execution view, e.g. gym.make('InitSet-FourRooms-Symbolic-v0')"
+        ) from e
+    return int(n)
+
+
+def _ivf_action_space(action_space: spaces.Space) -> spaces.Space:
+    if isinstance(action_space, spaces.Box):
+        return spaces.Box(-1.0, 1.0, action_space.shape, np.float32)
+    return action_space
+
+
+def _same_space(a: spaces.Space, b: spaces.Space) -> bool:
+    try:
+        return a == b
+    except Exception:  # noqa: BLE001 - odd spaces compare by repr
+        return repr(a) == repr(b)
+
+
+class _OptionCallback(BaseCallback):
+    """Shared plumbing: spaces, per-step transition extraction, greedy option policy."""
+
+    _owner = "callback"
+
+    def _setup_spaces(self) -> None:
+        self.state_space, self.goal_space = option_spaces(self.model.observation_space, self._owner)
+        self.state_keys = list(self.state_space.spaces)
+        self.n_options = n_options_of(self.model.get_env(), self._owner)
+
+    def _last_obs(self) -> dict[str, np.ndarray]:
+        if getattr(self.model, "_vec_normalize_env", None) is not None:
+            return self.model._last_original_obs
+        return self.model._last_obs
+
+    def _new_obs(self) -> dict[str, np.ndarray]:
+        vn = getattr(self.model, "_vec_normalize_env", None)
+        return vn.get_original_obs() if vn is not None else self.locals["new_obs"]
+
+    def _check_info(self, info: dict[str, Any]) -> None:
+        if "is_success" not in info or "option" not in info:
+            raise KeyError(
+                f"{self._owner}: info lacks 'is_success'/'option'; train on an option-execution "
+                "view (gym_options.OptionExecution, as gym.make('InitSet-...') returns)"
+            )
+
+    def greedy_policy(self, obs: dict[str, np.ndarray], goal: np.ndarray) -> th.Tensor:
+        """The model's deterministic action at states ``obs`` pursuing ``goal`` (batched)."""
+        pol = self.model.policy
+        d = {k: th.as_tensor(v, device=pol.device) for k, v in obs.items()}
+        d["desired_goal"] = th.as_tensor(goal, device=pol.device)
+        with th.no_grad():
+            return pol._predict(d, deterministic=True)
+
+
+class IVFCallback(_OptionCallback):
+    """Learn the Initiation Value Function alongside any SB3 off-policy algorithm.
+
+    :param ivf: an existing IVF to keep training (its spaces must match the model's); default
+        builds one from the model's spaces in ``_init_callback``.
+    :param ivf_kwargs: IVF constructor arguments (Table 4 defaults otherwise).
+    :param train_freq: run IVF updates every ``train_freq`` env steps (callback calls).
+    :param gradient_steps: minibatch updates each time (default ratio 1/4 update per step, like
+        SB3 DQN's own ``train_freq=4, gradient_steps=1``).
+    :param learning_starts: first update once the IVF replay holds this many transitions
+        (default: the IVF batch size).
+    :param bootstrap: ``"policy"`` bootstraps with the model's greedy action at s' (evaluates
+        the option policy being learned; the IVF's ``policy`` is set to it too), ``"ivf"`` with
+        the IVF's own argmax (discrete only).
+    :param save_path: file for the IVF (with its replay): loaded at init when it exists and
+        ``resume``, written when ``learn`` ends.
+    :param resume: load ``save_path`` when it exists.
+    :param verbose: SB3 verbosity.
+    """
+
+    _owner = "IVFCallback"
+
+    def __init__(
+        self,
+        ivf: IVF | None = None,
+        *,
+        ivf_kwargs: dict[str, Any] | None = None,
+        train_freq: int = 4,
+        gradient_steps: int = 1,
+        learning_starts: int | None = None,
+        bootstrap: str = "policy",
+        save_path: str | os.PathLike | None = None,
+        resume: bool = True,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        if ivf is not None and not isinstance(ivf, IVF):
+            raise TypeError(f"ivf must be an IVF or None, got {type(ivf).__name__}")
+        if bootstrap not in ("policy", "ivf"):
+            raise ValueError(f"bootstrap must be 'policy' or 'ivf', got {bootstrap!r}")
+        for name, v in (("train_freq", train_freq), ("gradient_steps", gradient_steps)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{name} must be a positive int, got {v!r}")
+        self.ivf = ivf
+        self.ivf_kwargs = dict(ivf_kwargs or {})
+        self.train_freq, self.gradient_steps = int(train_freq), int(gradient_steps)
+        self.learning_starts = learning_starts
+        self.bootstrap = bootstrap
+        self.save_path = None if save_path is None else os.fspath(save_path)
+        self.resume = resume
+        self._n_success = 0
+        self._n_episodes = 0
+
+    def _init_callback(self) -> None:
+        self._setup_spaces()
+        action_space = _ivf_action_space(self.model.action_space)
+        if self.ivf is None and self.save_path and self.resume and os.path.exists(self.save_path):
+            self.ivf = IVF.load(self.save_path, device=self.model.device)
+        if self.ivf is None:
+            self.ivf = IVF(
+                self.state_space,
+                self.goal_space,
+                action_space,
+                device=self.model.device,
+                **self.ivf_kwargs,
+            )
+        for name, mine, theirs in (
+            ("observation_space", self.ivf.observation_space, self.state_space),
+            ("goal_space", self.ivf.goal_space, self.goal_space),
+            ("action_space", self.ivf.action_space, action_space),
+        ):
+            if not _same_space(mine, theirs):
+                raise ValueError(
+                    f"IVFCallback: the IVF's {name} {mine} does not match the model's {theirs}"
+                )
+        if self.bootstrap == "ivf" and not self.ivf.discrete:
+            raise ValueError(
+                "bootstrap='ivf' needs a Discrete action space; use bootstrap='policy'"
+            )
+        if self.bootstrap == "policy":
+            self.ivf.policy = self.greedy_policy
+        if self.learning_starts is None:
+            self.learning_starts = self.ivf.batch_size
+
+    def _on_step(self) -> bool:
+        infos = self.locals["infos"]
+        dones = np.asarray(self.locals["dones"], dtype=bool)
+        self._check_info(infos[0])
+        last, new = self._last_obs(), self._new_obs()
+        keys = self.state_keys
+        nxt = {k: new[k] for k in keys}
+        if dones.any():
+            nxt = {k: v.copy() for k, v in nxt.items()}
+            for i in np.flatnonzero(dones):
+                term = infos[i]["terminal_observation"]
+                for k in keys:
+                    nxt[k][i] = term[k]
+        n = len(infos)
+        c = np.fromiter((info["is_success"] for info in infos), np.float32, n)
+        trunc = np.fromiter((info.get("TimeLimit.truncated", False) for info in infos), bool, n)
+        actions = self.locals.get("buffer_actions", self.locals.get("actions"))
+        self.ivf.add(
+            {k: last[k] for k in keys}, last["desired_goal"], actions, nxt, c, dones & ~trunc
+        )
+        if dones.any():
+            self._n_episodes += int(dones.sum())
+            self._n_success += int(c[dones].sum())
+        if self.n_calls % self.train_freq == 0 and self.ivf.size >= self.learning_starts:
+            policy = self.greedy_policy if self.bootstrap == "policy" else None
+            stats = self.ivf.update(self.gradient_steps, policy=policy)
+            for k, v in stats.items():
+                self.logger.record(f"initiation/ivf_{k}", v)
+            self.logger.record("initiation/ivf_updates", self.ivf.n_updates)
+            self.logger.record("initiation/ivf_replay_size", self.ivf.size)
+            if self._n_episodes:
+                self.logger.record(
+                    "initiation/rollout_success_rate", self._n_success / self._n_episodes
+                )
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.save_path:
+            self.save(self.save_path)
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Save the IVF (networks, optimizer, replay, counters) to ``path``."""
+        if self.ivf is None:
+            raise RuntimeError("IVFCallback has no IVF yet: it is built when learn() starts")
+        d = os.path.dirname(os.fspath(path))
+        if d:
+            os.makedirs(d, exist_ok=True)
+        self.ivf.save(path)
+
+
+class InitiationClassifierCallback(_OptionCallback):
+    """Fit one initiation classifier per option from the rollouts the model executes.
+
+    Every state of a finished rollout becomes a positive (``info["is_success"]`` on its last
+    step) or negative example of its option's classifier (appendix Algorithm 2, lines 6-12);
+    every ``refit_every`` finished rollouts the options that got new examples are refit
+    (3 epochs, batch 128 by default).
+
+    :param weighted: Equation-1 weights from ``ivf`` (re-weighting negatives, unless
+        ``classifier_kwargs={"reweight": "both"}``); False: plain binary classifiers.
+    :param ivf: the IVF (or the :class:`IVFCallback` that owns it, listed before this callback)
+        whose values weight the examples; required when ``weighted``.
+    :param classifier_kwargs: extra :class:`InitiationClassifier` arguments.
+    :param refit_every: finished rollouts between refits.
+    :param save_path: file for the classifiers (loaded at init when it exists and ``resume``,
+        written when ``learn`` ends).
+    :param resume: load ``save_path`` when it exists.
+    :param verbose: SB3 verbosity.
+    """
+
+    _owner = "InitiationClassifierCallback"
+
+    def __init__(
+        self,
+        weighted: bool = True,
+        ivf: IVF | IVFCallback | None = None,
+        *,
+        classifier_kwargs: dict[str, Any] | None = None,
+        refit_every: int = 10,
+        save_path: str | os.PathLike | None = None,
+        resume: bool = True,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        if weighted and ivf is None:
+            raise ValueError(
+                "InitiationClassifierCallback(weighted=True) needs ivf=: pass the IVFCallback (or "
+                "an IVF) whose values weight the examples (paper Eq. 1), or weighted=False"
+            )
+        if ivf is not None and not isinstance(ivf, (IVF, IVFCallback)):
+            raise TypeError(f"ivf must be an IVF or an IVFCallback, got {type(ivf).__name__}")
+        if (
+            isinstance(refit_every, bool)
+            or not isinstance(refit_every, (int, np.integer))
+            or refit_every < 1
+        ):
+            raise ValueError(f"refit_every must be a positive int, got {refit_every!r}")
+        self.weighted = bool(weighted)
+        self._ivf_source = ivf
+        self.classifier_kwargs = dict(classifier_kwargs or {})
+        self.classifier_kwargs.setdefault("reweight", "negatives" if weighted else "none")
+        self.refit_every = int(refit_every)
+        self.save_path = None if save_path is None else os.fspath(save_path)
+        self.resume = resume
+        self.classifiers: list[InitiationClassifier] = []
+        self.n_rollouts = 0
+        self._dirty: set[int] = set()
+
+    @property
+    def ivf(self) -> IVF | None:
+        src = self._ivf_source
+        return src.ivf if isinstance(src, IVFCallback) else src
+
+    def _init_callback(self) -> None:
+        self._setup_spaces()
+        if not self.classifiers:
+            if self.save_path and self.resume and os.path.exists(self.save_path):
+                st = th.load(self.save_path, map_location=self.model.device, weights_only=False)
+                self.classifiers = [
+                    InitiationClassifier.from_state_dict(c, device=self.model.device)
+                    for c in st["classifiers"]
+                ]
+                self.n_rollouts = int(st["n_rollouts"])
+            else:
+                self.classifiers = [
+                    InitiationClassifier(
+                        self.state_space,
+                        self.goal_space,
+                        device=self.model.device,
+                        **self.classifier_kwargs,
+                    )
+                    for _ in range(self.n_options)
+                ]
+        if len(self.classifiers) != self.n_options:
+            raise ValueError(
+                f"InitiationClassifierCallback has {len(self.classifiers)} classifiers but the env has {self.n_options} options"
+            )
+        n_envs = self.training_env.num_envs
+        self._ep_states: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n_envs)]
+        self._ep_goal: list[np.ndarray | None] = [None] * n_envs
+        self._ep_option = [0] * n_envs
+
+    def _on_step(self) -> bool:
+        infos = self.locals["infos"]
+        dones = self.locals["dones"]
+        self._check_info(infos[0])
+        last = self._last_obs()
+        for i, info in enumerate(infos):
+            self._ep_states[i].append({k: np.array(last[k][i]) for k in self.state_keys})
+            if self._ep_goal[i] is None:
+                self._ep_goal[i] = np.array(last["desired_goal"][i])
+                self._ep_option[i] = int(info["option"])
+            if dones[i]:
+                states = {k: np.stack([s[k] for s in self._ep_states[i]]) for k in self.state_keys}
+                o = self._ep_option[i]
+                self.classifiers[o].add_rollout(states, self._ep_goal[i], bool(info["is_success"]))
+                self._dirty.add(o)
+                self._ep_states[i], self._ep_goal[i] = [], None
+                self.n_rollouts += 1
+                if self.n_rollouts % self.refit_every == 0:
+                    self.refit()
+        return True
+
+    def refit(self) -> dict[str, float]:
+        """Refit the classifiers of options with new examples; log and return mean stats."""
+        value_fn = None
+        if self.weighted:
+            ivf = self.ivf
+            if ivf is None:
+                raise RuntimeError("the IVF that weights the examples has not been built yet")
+            value_fn = ivf.value
+        fits = []
+        for o in sorted(self._dirty):
+            r = self.classifiers[o].fit(value_fn)
+            if r:
+                fits.append(r)
+                self._dirty.discard(o)
+        out: dict[str, float] = {}
+        if fits:
+            out = {k: float(np.mean([r[k] for r in fits])) for k in ("loss", "accuracy")}
+            self.logger.record("initiation/classifier_loss", out["loss"])
+            self.logger.record("initiation/classifier_accuracy", out["accuracy"])
+        self.logger.record("initiation/n_positive", sum(c.n_positive for c in self.classifiers))
+        self.logger.record("initiation/n_negative", sum(c.n_negative for c in self.classifiers))
+        return out
+
+    def predict_proba(self, obs: dict[str, np.ndarray], options: np.ndarray) -> np.ndarray:
+        """P(s in I_o) for a batch of Dict observations and option ids, shape ``[N]``."""
+        options = np.asarray(options, dtype=np.int64)
+        out = np.empty(len(options), np.float32)
+        for o in np.unique(options):
+            idx = np.flatnonzero(options == o)
+            out[idx] = self.classifiers[int(o)].predict_proba(
+                {k: np.asarray(obs[k])[idx] for k in self.state_keys}
+            )
+        return out
+
+    def _on_training_end(self) -> None:
+        if self.save_path:
+            self.save(self.save_path)
+
+    def save(self, path: str | os.PathLike) -> None:
+        d = os.path.dirname(os.fspath(path))
+        if d:
+            os.makedirs(d, exist_ok=True)
+        th.save(
+            {
+                "classifiers": [c.state_dict() for c in self.classifiers],
+                "n_rollouts": self.n_rollouts,
+            },
+            path,
+        )

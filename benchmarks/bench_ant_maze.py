@@ -7,10 +7,11 @@ Measures, in one run, over the same random action sequence:
   * a reset to a snapshot (``reset(options={"start_state": snapshot})``, the MuJoCo backend's
     ``mj_setState`` + ``mj_forward``) against a plain reset of the raw env and of ours.
 
-Each figure is the best of ``--repeats`` interleaved rounds; the table's ratios are what to
-compare (absolute speeds move with the machine's load).
+Each figure is the best of ``--repeats`` interleaved rounds (every env once per round, so load
+changes hit all of them alike); the ratios are what to compare (absolute speeds move with the
+machine's load).
 
-    python benchmarks/bench_ant_maze.py --steps 5000 --resets 2000
+    python benchmarks/bench_ant_maze.py --steps 2000 --resets 1000 --repeats 6
 """
 
 from __future__ import annotations
@@ -50,9 +51,9 @@ def time_calls(fn, n: int) -> float:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=5_000)
-    p.add_argument("--resets", type=int, default=2_000)
-    p.add_argument("--repeats", type=int, default=3, help="best of N for each measurement")
+    p.add_argument("--steps", type=int, default=2_000, help="steps per env per round")
+    p.add_argument("--resets", type=int, default=1_000, help="resets per kind per round")
+    p.add_argument("--repeats", type=int, default=6, help="interleaved rounds; best is kept")
     args = p.parse_args()
     actions = np.random.default_rng(0).uniform(-1, 1, (args.steps, 8)).astype(np.float32)
 

@@ -341,7 +341,8 @@ class AntMediumMazeEnv(gym.Env, OptionsDomain):
         return to_paper_frame(self.ant.data.qpos[:2])
 
     def achieved_goal(self) -> np.ndarray:
-        return self.xy.astype(np.float32)
+        q = self.ant.data.qpos
+        return np.array((q[0] + OFFSET, OFFSET - q[1]), dtype=np.float32)  # == xy, as float32
 
     def goal_reached(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
         d = np.asarray(achieved, dtype=np.float32) - np.asarray(desired, dtype=np.float32)

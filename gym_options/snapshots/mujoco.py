@@ -17,8 +17,8 @@ arrays. After writing the state, :meth:`~MujocoBackend.restore` runs ``mj_forwar
 ``mj_rnePostConstraint``, so ``cfrc_ext`` contact forces are valid) to recompute every derived
 quantity at the restored state (and writes the state once more, a no-op unless a future
 ``mj_forward`` touches it): the same actions after a restore give bit-identical
-``qpos``/``qvel``. The warm start matters: without it, replays of the Ant drift by ~1e-10
-within 100 steps.
+``qpos``/``qvel``. The warm start matters: without it, replays of the Ant drift (by
+1e-11 to 1e-10 within 60-100 steps).
 
 Choosing less: ``spec="physics"`` (``mjSTATE_PHYSICS``: qpos, qvel, act, history) or
 ``"fullphysics"`` (adds time and plugin state) store less but leave the warm start and

@@ -192,7 +192,7 @@ class IVF:
     def _alloc_replay(self) -> None:
         cap = self.buffer_size
         self._obs = {k: np.zeros((cap, *s.shape), s.dtype) for k, s in self.space_by_key.items()}
-        self._next_obs = {k: np.zeros_like(v) for k, v in self._obs.items()}
+        self._next_obs = {k: np.zeros(v.shape, v.dtype) for k, v in self._obs.items()}  # lazy pages
         self._goal = np.zeros((cap, self.goal_dim), np.float32)
         if self.discrete:
             self._action = np.zeros(cap, np.int64)

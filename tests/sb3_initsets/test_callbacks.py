@@ -1,0 +1,216 @@
+"""IVFCallback / InitiationClassifierCallback under SB3 DQN, QRDQN, TD3 and SAC."""
+
+from __future__ import annotations
+
+import csv
+import re
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+from sb3_contrib import QRDQN
+from stable_baselines3 import DQN, SAC, TD3
+from stable_baselines3.common.logger import configure
+
+import gym_options  # noqa: F401 - registers InitSet-*
+from sb3_initsets.callbacks import InitiationClassifierCallback, IVFCallback
+from sb3_initsets.learners.ivf import IVF
+from sb3_initsets.learners.toy_envs import make_point_mass
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+SMALL = {"net_arch": [32]}
+
+
+def _model(algo, env, tmp_path, **kw):
+    kw.setdefault("learning_starts", 60)
+    model = algo("MultiInputPolicy", env, policy_kwargs=dict(SMALL), seed=0, buffer_size=2000, **kw)
+    model.set_logger(configure(str(tmp_path / "log"), ["csv"]))
+    return model
+
+
+def _logged_keys(tmp_path, model=None) -> set[str]:
+    if model is not None:  # flush what was recorded after the last dump
+        model.logger.dump(model.num_timesteps)
+    with open(tmp_path / "log" / "progress.csv") as f:
+        return set(next(csv.reader(f)))
+
+
+CASES = [
+    pytest.param(DQN, "InitSet-FourRooms-Symbolic-v0", {}, id="DQN"),
+    pytest.param(QRDQN, "InitSet-FourRooms-Symbolic-v0", {}, id="QRDQN"),
+    pytest.param(TD3, "point_mass", {}, id="TD3"),
+    pytest.param(SAC, "point_mass", {}, id="SAC"),
+]
+
+
+def _env(env_id):
+    return make_point_mass() if env_id == "point_mass" else gym.make(env_id)
+
+
+@pytest.mark.parametrize("algo, env_id, kw", CASES)
+def test_ivf_callback_learns_and_logs(algo, env_id, kw, tmp_path):
+    model = _model(algo, _env(env_id), tmp_path, **kw)
+    cb = IVFCallback(ivf_kwargs={"net_arch": (32, 32)})
+    model.learn(300, callback=cb)
+    assert cb.ivf.size == 300 and cb.ivf.n_updates >= 50
+    keys = _logged_keys(tmp_path)
+    assert {
+        "initiation/ivf_loss",
+        "initiation/ivf_td_error",
+        "initiation/ivf_value",
+        "initiation/ivf_updates",
+    } <= keys
+    # the replay holds the relabelled transitions: c = 1 exactly where the option succeeded
+    c, d = cb.ivf._cumulant[:300], cb.ivf._done[:300]
+    assert np.all(d[c == 1] == 1)
+    obs = model.replay_buffer.observations
+    states = {k: obs[k][:5, 0] for k in ("observation", "achieved_goal")}
+    v = cb.ivf.value(states, obs["desired_goal"][:5, 0])  # uses the model's greedy policy
+    assert v.shape == (5,) and np.all((v >= 0) & (v <= 1))
+
+
+def test_stored_transitions_match_the_env(tmp_path):
+    model = _model(DQN, gym.make("InitSet-FourRooms-Symbolic-v0"), tmp_path, learning_starts=1000)
+    cb = IVFCallback()
+    model.learn(200, callback=cb)
+    rb, ivf = model.replay_buffer, cb.ivf
+    np.testing.assert_array_equal(
+        ivf._obs["observation"][:200], rb.observations["observation"][:200, 0]
+    )
+    np.testing.assert_array_equal(
+        ivf._next_obs["achieved_goal"][:200], rb.next_observations["achieved_goal"][:200, 0]
+    )
+    np.testing.assert_array_equal(ivf._goal[:200], rb.observations["desired_goal"][:200, 0])
+    np.testing.assert_array_equal(ivf._action[:200], rb.actions[:200, 0, 0])
+    timeouts = rb.timeouts[:200, 0].astype(bool)
+    np.testing.assert_array_equal(ivf._done[:200], rb.dones[:200, 0] * ~timeouts)
+    np.testing.assert_array_equal(
+        ivf._cumulant[:200], rb.rewards[:200, 0]
+    )  # reward == success here
+    assert timeouts.sum() >= 3  # H = 50 cut-offs bootstrap (done 0)
+
+
+@pytest.mark.parametrize("weighted", [True, False])
+def test_classifier_callback_fits_per_option_classifiers(weighted, tmp_path):
+    model = _model(DQN, gym.make("InitSet-FourRooms-Symbolic-v0"), tmp_path)
+    ivf_cb = IVFCallback()
+    clf_cb = InitiationClassifierCallback(
+        weighted=weighted, ivf=ivf_cb if weighted else None, refit_every=2
+    )
+    model.learn(400, callback=[ivf_cb, clf_cb])
+    assert clf_cb.n_rollouts >= 7 and len(clf_cb.classifiers) == 4
+    assert sum(c.n_positive + c.n_negative for c in clf_cb.classifiers) >= 350
+    assert clf_cb.classifiers[0].reweight == ("negatives" if weighted else "none")
+    assert {"initiation/n_positive", "initiation/n_negative"} <= _logged_keys(tmp_path)
+    obs = model.replay_buffer.observations
+    p = clf_cb.predict_proba({k: obs[k][:6, 0] for k in obs}, np.arange(6) % 4)
+    assert p.shape == (6,) and np.all((p >= 0) & (p <= 1))
+
+
+def test_classifier_callback_logs_fits_when_both_classes_exist(tmp_path):
+    # TD3 on the point mass: starts inside a corner's tolerance succeed, the others mostly fail
+    model = _model(TD3, make_point_mass(goal_tolerance=0.5), tmp_path, learning_starts=100)
+    ivf_cb = IVFCallback(ivf_kwargs={"net_arch": (32,)})
+    clf_cb = InitiationClassifierCallback(ivf=ivf_cb, refit_every=3)
+    model.learn(300, callback=[ivf_cb, clf_cb])
+    assert any(c.n_fits for c in clf_cb.classifiers)
+    assert {"initiation/classifier_loss", "initiation/classifier_accuracy"} <= _logged_keys(
+        tmp_path, model
+    )
+
+
+def test_image_env(tmp_path):
+    env = gym.make("InitSet-FourRooms-v0")
+    model = DQN("MultiInputPolicy", env, seed=0, buffer_size=500, learning_starts=40, train_freq=8)
+    cb = IVFCallback(ivf_kwargs={"buffer_size": 500}, train_freq=8)
+    model.learn(100, callback=cb)
+    assert cb.ivf.observation_space["observation"].shape == (1, 84, 84)  # VecTransposeImage
+    assert "observation" in cb.ivf.online[0].encoder.cnns and cb.ivf.n_updates > 0
+
+
+def test_save_load_continue(tmp_path):
+    path = tmp_path / "run" / "model.ivf.pt"
+    env = gym.make("InitSet-FourRooms-Symbolic-v0")
+    model = _model(DQN, env, tmp_path)
+    cb = IVFCallback(save_path=path)
+    model.learn(200, callback=cb)
+    model.save(tmp_path / "run" / "model")
+    assert path.exists()
+    x = {k: model.replay_buffer.observations[k][:20, 0] for k in ("observation", "achieved_goal")}
+    g = model.replay_buffer.observations["desired_goal"][:20, 0]
+    before = cb.ivf.value(x, g)
+    n_updates = cb.ivf.n_updates
+
+    model2 = DQN.load(tmp_path / "run" / "model", env=env)
+    cb2 = IVFCallback(save_path=path)
+    cb2.init_callback(model2)
+    np.testing.assert_array_equal(cb2.ivf.value(x, g), before)  # exact round trip
+    assert (cb2.ivf.size, cb2.ivf.n_updates) == (200, n_updates)
+    model2.learn(200, callback=cb2, reset_num_timesteps=False)
+    assert cb2.ivf.size == 400 and cb2.ivf.n_updates > n_updates
+    assert model2.num_timesteps == 400
+    assert IVF.load(path).size == 400  # saved again at the end of learn
+
+
+class _NoOptions(gym.Env):
+    observation_space = spaces.Dict(
+        {
+            k: spaces.Box(0, 1, (2,), np.float32)
+            for k in ("observation", "achieved_goal", "desired_goal")
+        }
+    )
+    action_space = spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return {k: np.zeros(2, np.float32) for k in self.observation_space.spaces}, {}
+
+    def step(self, action):
+        return self.reset()[0], 0.0, False, False, {}
+
+
+def test_bad_setups_raise_clear_errors(tmp_path):
+    with pytest.raises(
+        TypeError,
+        match=re.escape(
+            "IVFCallback needs the option-execution view's Dict observation with keys ['achieved_goal', 'desired_goal', 'observation'], got Box("
+        ),
+    ):
+        DQN("MlpPolicy", "CartPole-v1").learn(10, callback=IVFCallback())
+    with pytest.raises(
+        TypeError,
+        match=re.escape(
+            "IVFCallback: the training env has no options (no 'n_options' attribute in its wrapper stack)"
+        ),
+    ):
+        DQN("MultiInputPolicy", _NoOptions()).learn(10, callback=IVFCallback())
+    env = gym.make("InitSet-FourRooms-Symbolic-v0")
+    state = spaces.Dict(
+        {"achieved_goal": spaces.Box(0, 1, (2,)), "observation": spaces.Box(0, 1, (3,))}
+    )
+    wrong = IVF(state, spaces.Box(0, 1, (3,)), spaces.Discrete(3))
+    with pytest.raises(
+        ValueError,
+        match=re.escape(
+            "IVFCallback: the IVF's goal_space Box(0.0, 1.0, (3,), float32) does not match the model's Box(0.0, 1.0, (2,), float32)"
+        ),
+    ):
+        DQN("MultiInputPolicy", env).learn(10, callback=IVFCallback(wrong))
+    with pytest.raises(
+        ValueError, match=re.escape("InitiationClassifierCallback(weighted=True) needs ivf=")
+    ):
+        InitiationClassifierCallback()
+    with pytest.raises(
+        ValueError, match=re.escape("bootstrap='ivf' needs a Discrete action space")
+    ):
+        TD3("MultiInputPolicy", make_point_mass()).learn(10, callback=IVFCallback(bootstrap="ivf"))

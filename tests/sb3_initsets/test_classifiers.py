@@ -1,0 +1,136 @@
+"""Initiation classifiers: Equation-1 weights, class balance, the weighted loss, fitting, saving."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+
+from sb3_initsets.learners.classifiers import (
+    InitiationClassifier,
+    class_balance,
+    equation1_weights,
+    weighted_bce,
+)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+BOX = spaces.Box(-1, 1, (1,), np.float32)
+
+
+def test_equation1_weights():
+    v = np.array([0.9, 0.2, 1.3, -0.1])
+    y = np.array([1, 0, 0, 1])
+    np.testing.assert_allclose(equation1_weights(v, y, "both"), [0.9, 0.8, 0.0, 0.0])
+    np.testing.assert_allclose(equation1_weights(v, y, "negatives"), [1.0, 0.8, 0.0, 1.0])
+    np.testing.assert_allclose(equation1_weights(v, y, "none"), [1, 1, 1, 1])
+    with pytest.raises(
+        ValueError,
+        match=re.escape("reweight must be one of ['none', 'negatives', 'both'], got 'pos'"),
+    ):
+        equation1_weights(v, y, "pos")
+
+
+def test_minority_class_is_boosted_by_the_class_ratio():
+    assert class_balance(np.array([1, 0, 0, 0])).tolist() == [3.0, 1.0, 1.0, 1.0]
+    assert class_balance(np.array([1, 1, 1, 0, 0])).tolist() == [1.0, 1.0, 1.0, 1.5, 1.5]
+    assert class_balance(np.array([1, 1])).tolist() == [1.0, 1.0]
+
+
+def test_weighted_loss_equals_hand_computed_value():
+    logits = torch.tensor([0.0, 2.0, -1.0])
+    labels = torch.tensor([1.0, 0.0, 0.0])
+    w = torch.tensor([0.5, 2.0, 1.0])
+    sig = lambda x: 1 / (1 + math.exp(-x))  # noqa: E731
+    hand = (
+        0.5 * -math.log(sig(0.0)) + 2.0 * -math.log(1 - sig(2.0)) + 1.0 * -math.log(1 - sig(-1.0))
+    ) / 3
+    assert weighted_bce(logits, labels, w).item() == pytest.approx(hand, rel=1e-6)
+
+
+@pytest.mark.parametrize("reweight", ["negatives", "both"])
+def test_example_weights_combine_equation1_and_balance(reweight):
+    clf = InitiationClassifier(BOX, BOX, reweight=reweight)
+    clf.add(np.array([[0.1]], np.float32), np.array([[0.5]]), True)
+    clf.add(np.array([[0.2], [0.3], [0.4]], np.float32), np.zeros((3, 1)), False)
+    values = {0.1: 0.8, 0.2: 0.1, 0.3: 0.6, 0.4: 1.2}
+    vf = lambda o, g: np.array([values[round(float(x), 1)] for x in o[:, 0]])  # noqa: E731
+    _, labels, w = clf.example_weights(vf)
+    assert labels.tolist() == [True, False, False, False]
+    pos = 0.8 if reweight == "both" else 1.0
+    np.testing.assert_allclose(w, [pos * 3.0, 0.9, 0.4, 0.0], rtol=1e-6)
+    with pytest.raises(
+        ValueError, match=re.escape(f"a weighted classifier (reweight={reweight!r}) needs value_fn")
+    ):
+        clf.fit()
+
+
+def test_binary_classifier_learns_a_threshold_and_predicts_before_fitting():
+    clf = InitiationClassifier(BOX, BOX, seed=0, learning_rate=1e-2)
+    x = np.linspace(-1, 1, 101, dtype=np.float32)[:, None]
+    assert clf.fit() == {} and clf.predict_proba(x[:2]).tolist() == [1.0, 1.0]
+    clf.add(x[:10], np.zeros(1), False)
+    assert clf.predict_proba(x[:1]).tolist() == [0.0]  # only negatives so far
+    clf.add(x, np.zeros(1), x[:, 0] > 0.2)
+    for _ in range(10):
+        stats = clf.fit()
+    assert stats["accuracy"] > 0.95 and stats["n_positive"] == 40
+    assert clf.predict(np.array([[-0.6], [0.7]], np.float32)).tolist() == [False, True]
+
+
+def test_weighted_classifier_ignores_negatives_the_ivf_trusts():
+    # negatives the IVF is sure about (V = 1) weigh 0: the classifier follows the positives
+    clf = InitiationClassifier(BOX, BOX, reweight="negatives", seed=0, learning_rate=1e-2)
+    x = np.linspace(-1, 1, 100, dtype=np.float32)[:, None]
+    clf.add(x[50:], np.zeros(1), True)
+    clf.add(x[50:], np.zeros(1), False)  # contradictory flukes, V says they succeed
+    clf.add(x[:50], np.zeros(1), False)
+    vf = lambda o, g: (o[:, 0] > 0).astype(np.float64)  # noqa: E731
+    for _ in range(10):
+        clf.fit(vf)
+    assert clf.predict(np.array([[-0.5], [0.5]], np.float32)).tolist() == [False, True]
+
+
+def test_rollouts_label_every_state_and_buffers_are_bounded():
+    clf = InitiationClassifier(BOX, BOX, max_examples=5)
+    clf.add_rollout(np.arange(8, dtype=np.float32)[:, None] / 10, np.zeros(1), True)
+    clf.add_rollout(np.zeros((3, 1), np.float32), np.zeros(1), False)
+    assert (clf.n_positive, clf.n_negative) == (5, 3)
+    kept = sorted(clf.positives.get()[0]["_"][:, 0].astype(np.float64).round(1).tolist())
+    assert kept == [0.3, 0.4, 0.5, 0.6, 0.7]  # the most recent five
+
+
+def test_save_load_round_trip(tmp_path):
+    clf = InitiationClassifier(BOX, BOX, seed=0)
+    x = np.linspace(-1, 1, 50, dtype=np.float32)[:, None]
+    clf.add(x, np.zeros(1), x[:, 0] > 0)
+    clf.fit()
+    clf.save(tmp_path / "c.pt")
+    other = InitiationClassifier.load(tmp_path / "c.pt")
+    np.testing.assert_array_equal(clf.predict_proba(x), other.predict_proba(x))
+    assert (other.n_positive, other.n_negative, other.n_fits) == (25, 25, 1)
+
+
+def test_bad_inputs():
+    clf = InitiationClassifier(BOX, BOX)
+    with pytest.raises(
+        ValueError, match=re.escape("goals has shape (3, 2), expected (3, 1) or (1,)")
+    ):
+        clf.add(np.zeros((3, 1), np.float32), np.zeros((3, 2)), True)
+    with pytest.raises(ValueError, match=re.escape("obs has shape (3, 2), expected (N, 1)")):
+        clf.predict(np.zeros((3, 2)))
+    with pytest.raises(
+        TypeError, match=re.escape("InitiationClassifier goal_space must be a 1-D gymnasium Box")
+    ):
+        InitiationClassifier(BOX, spaces.Discrete(2))

@@ -1,0 +1,152 @@
+"""Initiation decisions (gestation, thresholds) and the composed InitiationLearner."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+
+from sb3_initsets.learners.decision import InitiationDecision
+from sb3_initsets.learners.learner import METHODS, InitiationLearner
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def test_gestation_makes_an_option_available_everywhere():
+    d = InitiationDecision(2)  # gestation 5
+    low = np.zeros(3)
+    for _ in range(5):
+        assert d.decide(low, np.array([0, 0, 1])).all()
+        assert d.decide(low, np.array([0, 0, 1]), pessimistic=True).all()
+        d.record(0)
+    assert d.decide(low, np.array([0, 0, 1])).tolist() == [False, False, True]
+
+
+def test_optimistic_and_pessimistic_thresholds():
+    d = InitiationDecision(1, gestation=0)
+    s = np.array([0.4, 0.5, 0.51, 0.74, 0.75, 0.76])
+    o = np.zeros(6, np.int64)
+    assert (d.threshold, d.pessimistic_threshold) == (0.5, 0.75)
+    assert d.decide(s, o).tolist() == [False, False, True, True, True, True]
+    assert d.decide(s, o, pessimistic=True).tolist() == [False] * 5 + [True]
+    bonus = np.full(6, 0.2)
+    assert d.decide(s, o, bonus).tolist() == [True] * 6
+    assert d.decide(s, o, bonus, pessimistic=True).tolist() == [False] * 5 + [True]  # no bonus
+
+
+def test_decision_errors():
+    with pytest.raises(ValueError, match=re.escape("option 3 is out of range 0..1")):
+        InitiationDecision(2).decide(np.zeros(1), np.array([3]))
+    with pytest.raises(ValueError, match=re.escape("threshold must be in [0, 1], got 1.5")):
+        InitiationDecision(2, threshold=1.5)
+
+
+OBS, GOAL, ACT = (
+    spaces.Box(0, 1, (3,), np.float32),
+    spaces.Box(0, 1, (2,), np.float32),
+    spaces.Discrete(3),
+)
+
+
+def _learner(method, **kw):
+    kw.setdefault("optimistic", False)
+    return InitiationLearner(
+        method, n_options=2, observation_space=OBS, goal_space=GOAL, action_space=ACT, seed=0, **kw
+    )
+
+
+def _rollout(rng, T=4):
+    return rng.random((T + 1, 3), dtype=np.float32), rng.integers(0, 3, T)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_learner_records_updates_and_decides(method, tmp_path):
+    L = _learner(method, gestation=1, ivf_kwargs={"batch_size": 4})
+    rng = np.random.default_rng(0)
+    obs, goals, opts = (
+        rng.random((6, 3), dtype=np.float32),
+        rng.random((6, 2), dtype=np.float32),
+        np.array([0, 1] * 3),
+    )
+    assert L.decide(obs, goals, opts).all()  # gestation
+    for k in range(4):
+        o, a = _rollout(rng)
+        L.record_rollout(k % 2, o, np.full(2, 0.5, np.float32), a, success=k < 2)
+    stats = L.update()
+    if method in ("gvf", "weighted"):
+        assert L.ivf.size == 16 and stats["ivf_updates"] == 16.0  # one update per transition
+        assert L.ivf._cumulant[:16].reshape(4, 4)[:, -1].tolist() == [1, 1, 0, 0]
+        assert L.ivf._cumulant[:16].reshape(4, 4)[:, :-1].sum() == 0
+    else:
+        assert L.ivf is None
+    if method in ("binary", "weighted"):
+        assert [(c.n_positive, c.n_negative) for c in L.classifiers] == [(4, 4), (4, 4)]
+        assert stats["classifier_fits"] == 2.0
+    d = L.decide(obs, goals, opts)
+    assert d.shape == (6,) and d.dtype == bool
+    L.save(tmp_path / "l.pt")
+    M = InitiationLearner.load(tmp_path / "l.pt")
+    if method != "random":
+        np.testing.assert_array_equal(L.scores(obs, goals, opts), M.scores(obs, goals, opts))
+        np.testing.assert_array_equal(L.decide(obs, goals, opts), M.decide(obs, goals, opts))
+    assert M.decision.rollouts.tolist() == [2, 2] and M.n_rollouts == 4
+
+
+def test_weighted_defaults_to_reweighting_negatives():
+    assert _learner("weighted").classifiers[0].reweight == "negatives"
+    assert (
+        _learner("weighted", classifier_kwargs={"reweight": "both"}).classifiers[0].reweight
+        == "both"
+    )
+    assert _learner("binary").classifiers[0].reweight == "none"
+
+
+def test_optimistic_learner_adds_a_count_bonus_that_decays():
+    L = _learner("gvf", optimistic=True, gestation=0)
+    assert L.optimism.scale == 0.5  # Table 2
+    obs = np.zeros((1, 3), np.float32)
+    goals = np.zeros((1, 2), np.float32)
+    base = L.scores(obs, goals, np.array([0]))[0]
+    assert L.optimism.bonus(["k"], [0])[0] == 0.5
+    o, a = np.zeros((3, 3), np.float32), np.zeros(2, int)
+    for _ in range(3):
+        L.record_rollout(0, o, goals[0], a, success=False, keys=["k", "x", "y"])
+    assert L.optimism.bonus(["k"], [0])[0] == pytest.approx(0.25)  # 0.5 / sqrt(3 + 1)
+    assert L.decide(obs, goals, np.array([0]), keys=["fresh"])[0] == (base + 0.5 > 0.5)
+    assert L.decide(obs, goals, np.array([0]), keys=["k"])[0] == (base + 0.25 > 0.5)
+    assert not L.decide(obs, goals, np.array([0]), pessimistic=True)[0] or base > 0.75
+    assert _learner("binary", optimistic=True).optimism.scale == 0.1
+
+
+def test_learner_errors():
+    with pytest.raises(
+        ValueError,
+        match=re.escape(
+            "Unknown initiation method 'weigthed'; choose from ['binary', 'weighted', 'gvf', 'random']. Did you mean 'weighted'?"
+        ),
+    ):
+        _learner("weigthed")
+    L = _learner("gvf")
+    with pytest.raises(
+        ValueError, match=re.escape("goals has shape (2, 3), expected (2, 2) for goal_space")
+    ):
+        L.decide(np.zeros((2, 3), np.float32), np.zeros((2, 3)), np.array([0, 1]))
+    with pytest.raises(
+        ValueError, match=re.escape("goal has shape (3,), expected (2,) for goal_space")
+    ):
+        L.record_rollout(0, np.zeros((3, 3), np.float32), np.zeros(3), np.zeros(2, int), True)
+    with pytest.raises(
+        ValueError, match=re.escape("actions has 3 entries, expected T = 2 (one per transition)")
+    ):
+        L.record_rollout(0, np.zeros((3, 3), np.float32), np.zeros(2), np.zeros(3, int), True)
+    with pytest.raises(ValueError, match=re.escape("option 2 is out of range 0..1")):
+        L.decide(np.zeros((1, 3), np.float32), np.zeros(2), np.array([2]))

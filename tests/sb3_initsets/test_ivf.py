@@ -1,0 +1,268 @@
+"""IVF: TD(0) convergence to exact option-success probabilities, targets, persistence, errors."""
+
+from __future__ import annotations
+
+import re
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+from gymnasium.utils.env_checker import check_env
+
+from sb3_initsets.learners.ivf import IVF
+from sb3_initsets.learners.toy_envs import TOY_ENV_IDS, make_chain
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    # 2-thread OpenMP makes tiny reductions (Tensor.max(dim)) ~1000x slower on a loaded 2-core box
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _rollouts(env: gym.Env, policy, n_episodes: int, seed: int):
+    obs, _ = env.reset(seed=seed)
+    cols = {k: [] for k in ("o", "g", "a", "n", "c", "d")}
+    for ep in range(n_episodes):
+        if ep:
+            obs, _ = env.reset()
+        while True:
+            a = int(policy(obs["observation"], obs["desired_goal"])[0])
+            nxt, _, term, trunc, info = env.step(a)
+            for k, v in zip(
+                cols,
+                (
+                    obs["observation"],
+                    obs["desired_goal"],
+                    a,
+                    nxt["observation"],
+                    info["is_success"],
+                    term,
+                ),
+            ):
+                cols[k].append(v)
+            obs = nxt
+            if term or trunc:
+                break
+    return [np.array(cols[k]) for k in cols]
+
+
+@pytest.mark.parametrize("env_id", TOY_ENV_IDS)
+def test_toy_envs_pass_check_env(env_id):
+    env = gym.make(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=".*is different from the unwrapped version")
+        check_env(env)
+
+
+def test_chain_success_probabilities_are_gamblers_ruin():
+    dom = make_chain(n_states=6, slip=0.2).unwrapped
+    r = 0.2 / 0.8
+    v = dom.success_probabilities()
+    for s in range(1, 6):  # reach_end from s: (1 - r^s) / (1 - r^5)
+        assert v[0, s] == pytest.approx((1 - r**s) / (1 - r**5))
+    assert v[:, 0].tolist() == [0.0, 0.0]
+
+
+def test_ivf_converges_to_exact_success_probabilities():
+    env = make_chain(n_states=7, slip=0.2)
+    dom = env.unwrapped
+    pol = dom.toward_goal_policy
+    data = _rollouts(env, pol, 3000, seed=0)
+    ivf = IVF(
+        dom.observation_space,
+        dom.goal_space,
+        dom.action_space,
+        gamma=1.0,
+        learning_rate=3e-3,
+        batch_size=256,
+        buffer_size=20_000,
+        net_arch=(64,),
+        loss="bce",
+        seed=0,
+    )
+    ivf.add(*data)
+    assert np.all(data[4][data[5] == 0] == 0) and data[4].sum() > 0  # c only on terminal success
+    ivf.update(1500, policy=pol)
+    for g in ivf.optimizer.param_groups:
+        g["lr"] = 5e-4
+    ivf.update(1500, policy=pol)
+    truth = dom.success_probabilities(gamma=1.0)
+    eye = np.eye(7, dtype=np.float32)[1:]
+    err = max(
+        np.abs(ivf.value(eye, o.goal, policy=pol) - truth[k, 1:]).max()
+        for k, o in enumerate(dom.options)
+    )
+    assert err < 0.05, err
+
+
+def _toy_ivf(**kw):
+    return IVF(spaces.Box(0, 1, (3,)), spaces.Box(0, 1, (2,)), spaces.Discrete(3), seed=0, **kw)
+
+
+def _fill(ivf: IVF, n: int = 64, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    o = rng.random((n, 3), dtype=np.float32)
+    ivf.add(
+        o,
+        rng.random((n, 2)),
+        rng.integers(0, 3, n),
+        o[::-1].copy(),
+        rng.random(n) < 0.2,
+        rng.random(n) < 0.3,
+    )
+
+
+@pytest.mark.parametrize("c, d", [(0.0, 0.0), (1.0, 1.0), (0.0, 1.0), (1.0, 0.0)])
+@pytest.mark.parametrize("with_policy", [False, True])
+def test_td_target_is_cumulant_plus_discounted_target_value(c, d, with_policy):
+    ivf = _toy_ivf(gamma=0.9, batch_size=4, buffer_size=4)
+    o = np.full((4, 3), 0.5, np.float32)
+    n = np.full((4, 3), 0.25, np.float32)
+    g = np.ones((4, 2), np.float32)
+    ivf.add(o, g, np.array([0, 1, 2, 0]), n, np.full(4, c), np.full(4, d))
+    if with_policy:  # bootstrap at the policy's action
+        v_next = ivf.value(n, g, target=True, actions=np.full(4, 2))[0]
+        stats = ivf.update(1, policy=lambda obs, goal: np.full(len(obs), 2))
+    else:  # max_a Q_target(s', g, a)
+        v_next = ivf.value(n, g, target=True)[0]
+        stats = ivf.update(1)
+    assert stats["target"] == pytest.approx(c + 0.9 * (1 - d) * v_next, abs=1e-6)
+
+
+def test_values_are_bounded_and_batched():
+    ivf = _toy_ivf(learning_rate=1e-2, batch_size=16)
+    _fill(ivf)
+    ivf.update(50)
+    v = ivf.value(np.random.default_rng(1).random((10, 3), dtype=np.float32), np.zeros(2))
+    assert v.shape == (10,) and v.dtype == np.float32
+    assert np.all((v >= 0) & (v <= 1))
+    assert ivf.update(0) == {}
+
+
+def test_update_waits_for_a_full_batch():
+    ivf = _toy_ivf(batch_size=32)
+    _fill(ivf, n=10)
+    assert ivf.update(3) == {} and ivf.n_updates == 0
+
+
+def test_save_load_round_trips_predictions_and_training(tmp_path):
+    ivf = _toy_ivf(batch_size=16, prioritized=True)
+    _fill(ivf)
+    ivf.update(20)
+    ivf.save(tmp_path / "ivf.pt")
+    other = IVF.load(tmp_path / "ivf.pt")
+    x = np.random.default_rng(2).random((20, 3), dtype=np.float32)
+    g = np.random.default_rng(3).random((20, 2), dtype=np.float32)
+    np.testing.assert_array_equal(ivf.value(x, g), other.value(x, g))
+    assert (other.size, other.n_updates) == (64, 20)
+    ivf.update(5)
+    other.update(5)
+    np.testing.assert_array_equal(ivf.value(x, g), other.value(x, g))
+
+
+def test_prioritized_replay_tracks_td_errors():
+    ivf = _toy_ivf(batch_size=16, prioritized=True, learning_rate=1e-2)
+    _fill(ivf)
+    assert ivf.tree.total == pytest.approx(64.0)  # new transitions get the max priority (1)
+    stats = ivf.update(30)
+    assert set(stats) == {"loss", "td_error", "value", "target"}
+    pr = ivf.tree[np.arange(64)]
+    assert pr.min() < 1.0 and np.all(pr > 0)
+
+
+def test_replay_wraps_around_and_keeps_the_newest():
+    ivf = _toy_ivf(buffer_size=10)
+    for i in range(3):
+        o = np.full((4, 3), i / 10, np.float32)
+        ivf.add(o, np.zeros((4, 2)), np.zeros(4, int), o, np.zeros(4), np.zeros(4))
+    assert ivf.size == 10 and ivf.pos == 2
+    assert sorted(np.unique(ivf._obs["_"][:, 0].astype(np.float64).round(2)).tolist()) == [
+        0.0,
+        0.1,
+        0.2,
+    ]
+
+
+def test_continuous_ivf_twin_critics():
+    box = spaces.Box(-1, 1, (2,), np.float32)
+    ivf = IVF(box, box, box, batch_size=8, seed=0)
+    rng = np.random.default_rng(0)
+    o, a = rng.uniform(-1, 1, (16, 2)).astype(np.float32), rng.uniform(-1, 1, (16, 2))
+    ivf.add(o, o, a, o, np.zeros(16), np.zeros(16))
+    with pytest.raises(
+        ValueError, match=re.escape("A continuous-action IVF needs the option policy to bootstrap")
+    ):
+        ivf.update(1)
+    with pytest.raises(ValueError, match=re.escape("pass policy= or actions= (or set ivf.policy)")):
+        ivf.value(o, o)
+    pol = lambda obs, goal: np.clip(goal - obs, -1, 1)  # noqa: E731
+    assert "loss" in ivf.update(3, policy=pol)
+    v = ivf.value(o, o, policy=pol)
+    q1, q2 = (
+        torch.sigmoid(
+            net({"_": torch.as_tensor(o)}, torch.as_tensor(o), torch.as_tensor(pol(o, o)))
+        )
+        for net in ivf.online
+    )
+    np.testing.assert_allclose(v, torch.minimum(q1, q2).squeeze(1).detach().numpy(), rtol=1e-6)
+    ivf2 = IVF(box, box, box, batch_size=8, seed=0)
+    ivf2.add(o, o, a, o, np.zeros(16), np.zeros(16), next_action=a)
+    assert "loss" in ivf2.update(2)  # stored next actions suffice
+
+
+@pytest.mark.parametrize("shape", [(84, 84, 1), (1, 84, 84), (7, 7, 3)])
+def test_image_observations_use_a_cnn(shape):
+    space = spaces.Box(0, 255, shape, np.uint8)
+    ivf = IVF(space, spaces.Box(0, 1, (2,)), spaces.Discrete(3), batch_size=4, seed=0)
+    assert "_" in ivf.online[0].encoder.cnns
+    x = np.random.default_rng(0).integers(0, 255, (6, *shape), dtype=np.uint8)
+    ivf.add(x, np.zeros((6, 2)), np.zeros(6, int), x, np.ones(6), np.ones(6))
+    assert "loss" in ivf.update(2)
+    assert ivf.value(x, np.zeros(2)).shape == (6,)
+
+
+def test_dict_observations():
+    space = spaces.Dict(
+        {"observation": spaces.Box(0, 1, (3,)), "achieved_goal": spaces.Box(0, 1, (2,))}
+    )
+    ivf = IVF(space, spaces.Box(0, 1, (2,)), spaces.Discrete(3), batch_size=4, seed=0)
+    o = {"observation": np.zeros((5, 3), np.float32), "achieved_goal": np.zeros((5, 2), np.float32)}
+    ivf.add(o, np.zeros((5, 2)), np.zeros(5, int), o, np.ones(5), np.ones(5))
+    ivf.update(1)
+    with pytest.raises(
+        KeyError, match=re.escape("observation dict lacks key(s) ['achieved_goal']")
+    ):
+        ivf.value({"observation": o["observation"]}, np.zeros(2))
+
+
+def test_bad_inputs_say_what_is_wrong():
+    ivf = _toy_ivf()
+    o = np.zeros((4, 3), np.float32)
+    with pytest.raises(
+        ValueError, match=re.escape("goal has shape (4, 3), expected (4, 2) or (2,)")
+    ):
+        ivf.add(o, np.zeros((4, 3)), np.zeros(4, int), o, np.zeros(4), np.zeros(4))
+    with pytest.raises(ValueError, match=re.escape("next_obs has shape (3, 3), expected (4, 3)")):
+        ivf.add(o, np.zeros((4, 2)), np.zeros(4, int), o[:3], np.zeros(4), np.zeros(4))
+    with pytest.raises(ValueError, match=re.escape("obs has shape (4, 5), expected (N, 3)")):
+        ivf.value(np.zeros((4, 5)), np.zeros(2))
+    with pytest.raises(
+        TypeError,
+        match=re.escape("IVF action_space must be Discrete or a 1-D Box, got MultiBinary(3)"),
+    ):
+        IVF(spaces.Box(0, 1, (3,)), spaces.Box(0, 1, (2,)), spaces.MultiBinary(3))
+    with pytest.raises(
+        TypeError, match=re.escape("IVF goal_space must be a 1-D gymnasium Box, got Discrete(2)")
+    ):
+        IVF(spaces.Box(0, 1, (3,)), spaces.Discrete(2), spaces.Discrete(3))
+    with pytest.raises(ValueError, match=re.escape("gamma must be in [0, 1], got 1.5")):
+        _toy_ivf(gamma=1.5)
+    with pytest.raises(ValueError, match=re.escape("loss must be one of ['mse', 'bce'], got 'l1'")):
+        _toy_ivf(loss="l1")

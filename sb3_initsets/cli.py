@@ -1,10 +1,19 @@
-"""The ``initsets`` command line."""
+"""The ``initsets`` command line.
+
+initsets accuracy --env InitSet-FourRooms-Symbolic-v0 --method weighted --episodes 30 --seed 0 --out runs/w0
+initsets compare runs/* --out runs/compare
+initsets main            # the README's main job: binary vs weighted vs gvf on FourRooms
+initsets demo            # ground truth: BFS and random controllers from every start state
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+
+DEFAULT_ENV = "InitSet-FourRooms-Symbolic-v0"
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -12,15 +21,129 @@ def _demo(args: argparse.Namespace) -> int:
 
     res = four_rooms_controller_success(seed=args.seed)
     n0 = res.success["bfs"].shape[0]
-    print(f"InitSet-FourRooms: fraction of the {n0} start states from which each option succeeds within H=50")
+    print(
+        f"InitSet-FourRooms: fraction of the {n0} start states from which each option succeeds within H=50"
+    )
     print(res.table())
     return 0
 
 
+def _config(args: argparse.Namespace, method: str, seed: int):
+    from sb3_initsets.experiments.accuracy import AccuracyConfig
+
+    kw = {}
+    if args.policy_updates is not None:
+        kw["policy_updates"] = args.policy_updates
+    return AccuracyConfig(
+        env_id=args.env,
+        method=method,
+        episodes=args.episodes,
+        seed=seed,
+        agent=args.agent,
+        n_envs=args.n_envs,
+        **kw,
+    )
+
+
+def _accuracy(args: argparse.Namespace) -> int:
+    from sb3_initsets.experiments.accuracy import run_accuracy
+
+    res = run_accuracy(_config(args, args.method, args.seed), args.out, resume=not args.no_resume)
+    print(f"\n{args.env}, method {args.method}, seed {args.seed}, episode {len(res.X) - 1}:")
+    print(res.table())
+    print(f"results in {args.out}")
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from sb3_initsets.experiments.plots import compare_runs
+
+    dirs = [d for d in args.runs if (Path(d) / "metrics.json").exists()]
+    if not dirs:
+        raise SystemExit(
+            f"initsets compare: no run directories with metrics.json among {args.runs}"
+        )
+    print(compare_runs(dirs, args.out))
+    print(f"plots in {args.out}")
+    return 0
+
+
+def _main(args: argparse.Namespace) -> int:
+    from sb3_initsets.experiments.accuracy import run_accuracy
+    from sb3_initsets.experiments.plots import compare_runs
+
+    if args.image:
+        args.env = "InitSet-FourRooms-v0"
+    if args.montezuma:
+        args.env = "InitSet-MontezumaRevenge-v0"
+    out = Path(args.out)
+    dirs = []
+    for method in args.methods:
+        for seed in args.seeds:
+            d = out / f"{method}-seed{seed}"
+            run_accuracy(_config(args, method, seed), d, resume=not args.no_resume)
+            dirs.append(d)
+    print(
+        f"\n{args.env}: final episode ({args.episodes} episodes), mean ± 95% CI over {len(args.seeds)} seed(s)"
+    )
+    print(compare_runs(dirs, out / "compare"))
+    print(f"per-run results in {out}/<method>-seed<k>/, comparison plots in {out}/compare/")
+    return 0
+
+
+def _add_run_args(p: argparse.ArgumentParser, *, episodes: int) -> None:
+    p.add_argument("--env", default=DEFAULT_ENV, help="registered options env with start states")
+    p.add_argument("--episodes", type=int, default=episodes)
+    p.add_argument(
+        "--agent", choices=["dqn", "rainbow"], default="dqn", help="option policy learner"
+    )
+    p.add_argument("--n-envs", type=int, default=256, help="rollouts stepped in lockstep (0 = all)")
+    p.add_argument(
+        "--policy-updates", type=int, default=None, help="policy minibatch updates per episode"
+    )
+    p.add_argument(
+        "--no-resume", action="store_true", help="start over even if --out holds a checkpoint"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from sb3_initsets.experiments.accuracy import METHODS
+
     p = argparse.ArgumentParser(prog="initsets", description="Learn initiation sets of options.")
     sub = p.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="FourRooms ground truth: BFS and random controllers from every start state")
+
+    acc = sub.add_parser(
+        "accuracy", help="Algorithm 1: initiation accuracy and true size of one method"
+    )
+    _add_run_args(acc, episodes=30)
+    acc.add_argument("--method", choices=METHODS, default="weighted")
+    acc.add_argument("--seed", type=int, default=0)
+    acc.add_argument(
+        "--out", required=True, help="output directory (resumed if it holds a checkpoint)"
+    )
+    acc.set_defaults(func=_accuracy)
+
+    cmp_ = sub.add_parser("compare", help="overlay runs: mean and 95%% band over seeds per method")
+    cmp_.add_argument("runs", nargs="+", help="run directories written by `initsets accuracy`")
+    cmp_.add_argument("--out", default="runs/compare")
+    cmp_.set_defaults(func=_compare)
+
+    main = sub.add_parser("main", help="the README's main job: compare methods on FourRooms")
+    _add_run_args(main, episodes=20)
+    main.add_argument(
+        "--methods", nargs="+", choices=METHODS, default=["binary", "weighted", "gvf"]
+    )
+    main.add_argument("--seeds", nargs="+", type=int, default=[0])
+    main.add_argument("--out", default="runs/main")
+    main.add_argument(
+        "--image", action="store_true", help="84x84 image observations (InitSet-FourRooms-v0)"
+    )
+    main.add_argument("--montezuma", action="store_true", help="run on InitSet-MontezumaRevenge-v0")
+    main.set_defaults(func=_main)
+
+    demo = sub.add_parser(
+        "demo", help="FourRooms ground truth: BFS and random controllers from every start state"
+    )
     demo.add_argument("--seed", type=int, default=0)
     demo.set_defaults(func=_demo)
     return p

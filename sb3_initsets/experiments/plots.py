@@ -1,0 +1,158 @@
+"""Plots of accuracy runs: curves against episode, initiation-set maps, and multi-run comparisons."""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["plot_run", "compare_runs", "load_run"]
+
+
+def _curves(ax, values: np.ndarray, names: Sequence[str], title: str, ylabel: str) -> None:
+    ep = np.arange(len(values))
+    for o, name in enumerate(names):
+        ax.plot(ep, values[:, o], lw=1, alpha=0.7, label=name)
+    ax.plot(ep, values.mean(axis=1), color="k", lw=2, label="all options")
+    ax.set(title=title, xlabel="episode", ylabel=ylabel, ylim=(-0.02, 1.02))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+
+
+def _start_positions(domain: Any) -> np.ndarray:
+    """(x, y) of every start state in the domain's goal frame (first two goal dims)."""
+    pos = []
+    for s in domain.start_states:
+        domain.set_state(s)
+        pos.append(np.asarray(domain.achieved_goal(), dtype=np.float64)[:2])
+    return np.array(pos)
+
+
+def plot_run(result: Any, domain: Any) -> list[Path]:
+    """Write accuracy.png, size.png and maps.png for one run into ``result.out_dir``."""
+    out = Path(result.out_dir)
+    names = result.option_names
+    label = f"{result.config.method} (seed {result.config.seed})"
+    paths = []
+    fig, ax = plt.subplots(figsize=(6, 4))
+    _curves(ax, result.accuracy, names, f"Initiation accuracy: {label}", "accuracy over S0")
+    fig.tight_layout()
+    fig.savefig(out / "accuracy.png", dpi=110)
+    plt.close(fig)
+    paths.append(out / "accuracy.png")
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    _curves(ax, result.true_size, names, f"True initiation-set size: {label}", "fraction of S0")
+    ax.plot(result.predicted_size.mean(axis=1), "k--", lw=1, label="predicted (all)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "size.png", dpi=110)
+    plt.close(fig)
+    paths.append(out / "size.png")
+
+    pos = _start_positions(domain)
+    x, y = result.X[-1], result.Y[-1]
+    n = len(names)
+    fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 3.4), squeeze=False)
+    kinds = [
+        ("true positive", x & y, "tab:green"),
+        ("false negative", ~x & y, "tab:orange"),
+        ("false positive", x & ~y, "tab:red"),
+        ("true negative", ~x & ~y, "lightgray"),
+    ]
+    free = getattr(domain, "free", None)
+    for o, ax in enumerate(axes[0]):
+        if free is not None:  # grid domains: draw the walls, cells in grid coordinates
+            size = free.shape[0] - 1
+            ax.imshow(
+                ~free.T,
+                cmap="Greys",
+                origin="upper",
+                extent=(-0.5 / size, 1 + 0.5 / size, 1 + 0.5 / size, -0.5 / size),
+                alpha=0.6,
+            )
+        for lab, m, c in kinds:
+            ax.scatter(pos[m[:, o], 0], pos[m[:, o], 1], s=14, c=c, marker="s", label=lab)
+        goal = domain.options[o].sample_goal(np.random.default_rng(0))[:2]
+        ax.scatter([goal[0]], [goal[1]], marker="*", s=120, c="gold", edgecolors="k", label="goal")
+        if free is None:
+            ax.invert_yaxis() if getattr(domain, "y_down", False) else None
+        ax.set_title(names[o], fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_aspect("equal")
+    axes[0][-1].legend(fontsize=6, loc="lower right")
+    fig.suptitle(f"Predicted vs true initiation sets, last episode: {label}", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out / "maps.png", dpi=110)
+    plt.close(fig)
+    paths.append(out / "maps.png")
+    return paths
+
+
+def load_run(run_dir: str | Path) -> dict[str, Any]:
+    d = json.loads((Path(run_dir) / "metrics.json").read_text())
+    d["dir"] = str(run_dir)
+    return d
+
+
+def _band(curves: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    n = min(len(c) for c in curves)
+    a = np.stack([c[:n] for c in curves])
+    mean = a.mean(axis=0)
+    half = 1.96 * a.std(axis=0, ddof=1) / np.sqrt(len(a)) if len(a) > 1 else np.zeros_like(mean)
+    return mean, half
+
+
+def compare_runs(run_dirs: Sequence[str | Path], out_dir: str | Path) -> str:
+    """Overlay runs grouped by method: mean and 95% confidence band over seeds.
+
+    Writes compare_accuracy.png, compare_size.png and compare.csv into ``out_dir``; returns the
+    final-episode table as text.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    groups: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in run_dirs:
+        run = load_run(r)
+        groups[run["config"]["method"]].append(run)
+    lines = [f"{'method':22s} {'seeds':>5s} {'accuracy':>16s} {'true size':>16s}"]
+    rows = []
+    for key, ylabel, fname in [
+        ("overall_accuracy", "accuracy over S0 x O", "compare_accuracy.png"),
+        ("overall_true_size", "true initiation-set size", "compare_size.png"),
+    ]:
+        fig, ax = plt.subplots(figsize=(6.5, 4))
+        for method, runs in groups.items():
+            mean, half = _band([np.array(r[key]) for r in runs])
+            ep = np.arange(len(mean))
+            ax.plot(ep, mean, label=f"{method} (n={len(runs)})")
+            ax.fill_between(ep, mean - half, mean + half, alpha=0.2)
+        ax.set(xlabel="episode", ylabel=ylabel, ylim=(-0.02, 1.02))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / fname, dpi=110)
+        plt.close(fig)
+    for method, runs in groups.items():
+        acc, acc_h = _band([np.array(r["overall_accuracy"]) for r in runs])
+        size, size_h = _band([np.array(r["overall_true_size"]) for r in runs])
+        lines.append(
+            f"{method:22s} {len(runs):5d} {acc[-1]:9.3f} ± {acc_h[-1]:.3f} {size[-1]:9.3f} ± {size_h[-1]:.3f}"
+        )
+        rows.append((method, len(runs), acc[-1], acc_h[-1], size[-1], size_h[-1], acc.mean()))
+    with open(out / "compare.csv", "w") as f:
+        f.write(
+            "method,seeds,final_accuracy,final_accuracy_ci95,final_true_size,final_true_size_ci95,mean_accuracy_over_episodes\n"
+        )
+        for r in rows:
+            f.write(",".join(str(v) for v in r) + "\n")
+    return "\n".join(lines)

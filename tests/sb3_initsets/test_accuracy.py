@@ -1,0 +1,214 @@
+"""The accuracy/size experiment (Algorithm 1): bookkeeping, methods, determinism, resume, CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from gym_options import Option, OptionsEnv
+from sb3_initsets.cli import main as cli_main
+from sb3_initsets.experiments.accuracy import AccuracyConfig, run_accuracy
+from sb3_initsets.experiments.rollouts import BatchRollouts
+
+ENV = "InitSet-FourRooms-Symbolic-v0"
+TINY = dict(
+    episodes=2,
+    env_kwargs={"horizon": 10},
+    policy_updates=20,
+    ivf_updates=20,
+    her_k=1,
+    policy_kwargs={"buffer_size": 20_000, "learning_starts": 100, "net_arch": [16]},
+)
+
+
+class ScriptedLearner:
+    """X = (start-state index is even); remembers what it was given."""
+
+    def __init__(self, n_opt: int) -> None:
+        self.n_opt = n_opt
+        self.recorded: list[tuple[int, int, bool]] = []
+        self.updates = 0
+
+    def decide(self, obs, goals, options, keys=None):
+        s0 = np.arange(len(options)) // self.n_opt
+        return s0 % 2 == 0
+
+    def record_rollout(
+        self, option, observations, goal, actions, success, keys=None, *, terminated=None
+    ):
+        assert len(observations) == len(actions) + 1 == len(keys)
+        self.recorded.append((option, len(actions), success))
+
+    def update(self, policy=None, *, n_updates=None):
+        self.updates += 1
+        return {}
+
+
+def turn_left(batch, episode):
+    """Never moves: an option succeeds only from a start state on its own room centre."""
+    return np.zeros(len(batch["observation"]), dtype=np.int64)
+
+
+def test_bookkeeping_against_known_learner_and_policy() -> None:
+    learner = ScriptedLearner(4)
+    cfg = AccuracyConfig(
+        env_id=ENV, method="random", episodes=2, n_envs=300, env_kwargs={"horizon": 10}
+    )
+    res = run_accuracy(cfg, None, learner=learner, policy_act=turn_left, progress=False)
+    d = gym.make(ENV).unwrapped
+    cells = [s.state.agent_pos for s in d.start_states]
+    centres = [tuple(o.info["cell"]) for o in d.options]
+    Y = np.array([[c == centre for centre in centres] for c in cells])
+    X = np.array([[i % 2 == 0] * 4 for i in range(len(cells))])
+    for ep in range(2):
+        np.testing.assert_array_equal(res.Y[ep], Y)
+        np.testing.assert_array_equal(res.X[ep], X)
+    np.testing.assert_allclose(res.true_size[-1], Y.mean(axis=0))  # one centre cell per option
+    np.testing.assert_allclose(res.accuracy[-1], (X == Y).mean(axis=0))
+    # only X = 1 rollouts reach the learner: 130 even start states x 4 options per episode
+    assert len(learner.recorded) == 2 * X.sum() and learner.updates == 2
+    succ = [r for r in learner.recorded if r[2]]
+    assert all(length == 1 for _, length, _ in succ)  # a turn in place on the centre
+    assert {length for _, length, ok in learner.recorded if not ok} == {10}
+
+
+def test_batched_equals_sequential_rollouts() -> None:
+    make = lambda: gym.make(ENV).unwrapped  # noqa: E731
+    pairs = [(s, o) for s in range(0, 260, 13) for o in range(4)]
+    rng_a, rng_b = np.random.default_rng(0), np.random.default_rng(0)
+    table = rng_a.integers(0, 3, size=(260, 4, 60))
+    act = lambda b: table[np.rint(b["observation"][:, 0] * 18).astype(int) % 260, 0, 0]  # noqa: E731
+    a = BatchRollouts(make, 80).run(pairs, act)
+    b = BatchRollouts(make, 1).run(pairs, act)
+    del rng_b
+    for ta, tb in zip(a, b):
+        assert (ta.start_state, ta.option, ta.success, len(ta)) == (
+            tb.start_state,
+            tb.option,
+            tb.success,
+            len(tb),
+        )
+        np.testing.assert_array_equal(
+            ta.observations["observation"], tb.observations["observation"]
+        )
+
+
+@pytest.mark.parametrize("method", ["binary", "weighted", "gvf", "optimistic-weighted", "random"])
+def test_tiny_run_of_each_method(method: str, tmp_path) -> None:
+    res = run_accuracy(
+        AccuracyConfig(env_id=ENV, method=method, seed=0, **TINY), tmp_path, progress=False
+    )
+    assert res.X.shape == res.Y.shape == (2, 260, 4)
+    for f in ["metrics.csv", "metrics.json", "config.json", "accuracy.png", "size.png", "maps.png"]:
+        assert (tmp_path / f).stat().st_size > 0, f
+    rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
+    assert len(rows) == 2 * 5 and {r["option"] for r in rows} == {
+        "top_left",
+        "top_right",
+        "bottom_left",
+        "bottom_right",
+        "all",
+    }
+    last_all = [r for r in rows if r["episode"] == "1" and r["option"] == "all"][0]
+    assert float(last_all["accuracy"]) == pytest.approx((res.X[1] == res.Y[1]).mean())
+    if method != "random":
+        assert res.X[0].all()  # gestation: every option is available everywhere at first
+
+
+def test_same_seed_same_csv_and_resume(tmp_path) -> None:
+    cfg = AccuracyConfig(env_id=ENV, method="weighted", seed=3, **TINY)
+    run_accuracy(cfg, tmp_path / "a", progress=False)
+    run_accuracy(cfg, tmp_path / "b", progress=False)
+    a = (tmp_path / "a" / "metrics.csv").read_text()
+    assert a == (tmp_path / "b" / "metrics.csv").read_text()
+    # interrupted after 1 episode, then resumed to 2: identical to the uninterrupted run
+    short = AccuracyConfig(env_id=ENV, method="weighted", seed=3, **{**TINY, "episodes": 1})
+    run_accuracy(short, tmp_path / "c", progress=False)
+    res = run_accuracy(cfg, tmp_path / "c", progress=False)
+    assert json.loads((tmp_path / "c" / "metrics.json").read_text())["episodes_done"] == 2
+    assert (tmp_path / "c" / "metrics.csv").read_text() == a
+    assert len(res.X) == 2
+    with pytest.raises(
+        ValueError, match=re.escape("holds a run with other settings {'seed': (3, 4)}")
+    ):
+        run_accuracy(
+            AccuracyConfig(env_id=ENV, method="weighted", seed=4, **TINY),
+            tmp_path / "c",
+            progress=False,
+        )
+
+
+def test_bad_input() -> None:
+    with pytest.raises(ValueError, match=re.escape("Unknown method 'weigthed'; choose from")):
+        AccuracyConfig(method="weigthed")
+    with pytest.raises(
+        ValueError, match=re.escape("Unknown env id 'InitSet-FourRoom-v0'. Did you mean")
+    ):
+        AccuracyConfig(env_id="InitSet-FourRoom-v0")
+
+    class Backend:
+        def capture(self, env): ...
+
+    from gym_options.snapshots.base import SnapshotBackend
+
+    class Null(SnapshotBackend):
+        def capture(self, env):
+            return None
+
+        def restore(self, env, state):
+            pass
+
+        def observe(self, env):
+            return env.unwrapped._get_obs()
+
+    gym.register(
+        "Test-NoStartStates-v0",
+        entry_point=lambda: OptionsEnv(
+            gym.make("Pendulum-v1").unwrapped,
+            [Option("up", goal=[0.0])],
+            achieved_goal=lambda e: e.state[:1],
+            goal_space=gym.spaces.Box(-4, 4, (1,)),
+            backend=Null(),
+        ),
+    )
+    with pytest.raises(ValueError, match=re.escape("Test-NoStartStates-v0 has no start states S0")):
+        run_accuracy(
+            AccuracyConfig(env_id="Test-NoStartStates-v0", method="random"), None, progress=False
+        )
+
+
+def test_cli_accuracy_and_compare(tmp_path, capsys) -> None:
+    for seed in (0, 1):
+        assert (
+            cli_main(
+                [
+                    "accuracy",
+                    "--method",
+                    "random",
+                    "--episodes",
+                    "2",
+                    "--seed",
+                    str(seed),
+                    "--policy-updates",
+                    "0",
+                    "--out",
+                    str(tmp_path / f"r{seed}"),
+                ]
+            )
+            == 0
+        )
+    assert (
+        cli_main(
+            ["compare", str(tmp_path / "r0"), str(tmp_path / "r1"), "--out", str(tmp_path / "cmp")]
+        )
+        == 0
+    )
+    out = capsys.readouterr().out
+    assert "random" in out and "±" in out
+    for f in ["compare_accuracy.png", "compare_size.png", "compare.csv"]:
+        assert (tmp_path / "cmp" / f).exists()

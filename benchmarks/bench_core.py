@@ -59,9 +59,18 @@ def main() -> None:
     rows = {}
     for name, make in [
         ("MiniGrid-FourRooms-v0 (raw, its own egocentric obs)", lambda: raw),
-        ("FourRooms domain, symbolic (unwrapped)", lambda: gym.make("InitSet-FourRooms-Symbolic-v0").unwrapped),
-        ("InitSet-FourRooms-Symbolic-v0 (gym.make stack)", lambda: gym.make("InitSet-FourRooms-Symbolic-v0")),
-        ("FourRooms domain, 84x84 grayscale (unwrapped)", lambda: gym.make("InitSet-FourRooms-v0").unwrapped),
+        (
+            "FourRooms domain, symbolic (unwrapped)",
+            lambda: gym.make("InitSet-FourRooms-Symbolic-v0").unwrapped,
+        ),
+        (
+            "InitSet-FourRooms-Symbolic-v0 (gym.make stack)",
+            lambda: gym.make("InitSet-FourRooms-Symbolic-v0"),
+        ),
+        (
+            "FourRooms domain, 84x84 grayscale (unwrapped)",
+            lambda: gym.make("InitSet-FourRooms-v0").unwrapped,
+        ),
         ("InitSet-FourRooms-v0 (gym.make stack)", lambda: gym.make("InitSet-FourRooms-v0")),
     ]:
         env = make()
@@ -69,11 +78,18 @@ def main() -> None:
 
     d = gym.make("InitSet-FourRooms-Symbolic-v0").unwrapped
     n0 = len(d.start_states)
-    t_restore = min(time_resets(lambda i: d.reset(options={"start_state": i % n0}), args.resets) for _ in range(args.repeats))
-    t_plain_raw = min(time_resets(lambda i: raw.reset(), args.resets // 10) for _ in range(args.repeats))
+    t_restore = min(
+        time_resets(lambda i: d.reset(options={"start_state": i % n0}), args.resets)
+        for _ in range(args.repeats)
+    )
+    t_plain_raw = min(
+        time_resets(lambda i: raw.reset(), args.resets // 10) for _ in range(args.repeats)
+    )
     view = gym.make("InitSet-FourRooms-Symbolic-v0")
     t_view = min(
-        time_resets(lambda i: view.reset(options={"option": i % 4, "start_state": i % n0}), args.resets)
+        time_resets(
+            lambda i: view.reset(options={"option": i % 4, "start_state": i % n0}), args.resets
+        )
         for _ in range(args.repeats)
     )
 
@@ -83,7 +99,9 @@ def main() -> None:
         print(f"{k:58s} {rows[k]:10.0f}")
     sym_overhead = rows[names[1]] / rows[names[2]] - 1
     img_overhead = rows[names[3]] / rows[names[4]] - 1
-    print(f"\nwrapper overhead, symbolic: {100 * sym_overhead:+.1f}% time per step (view vs domain)")
+    print(
+        f"\nwrapper overhead, symbolic: {100 * sym_overhead:+.1f}% time per step (view vs domain)"
+    )
     print(f"wrapper overhead, image:    {100 * img_overhead:+.1f}% time per step")
     print(f"symbolic view vs raw MiniGrid: {rows[names[2]] / rows[names[0]]:.2f}x steps/s")
     print(f"\nreset to start state (domain):      {1e6 * t_restore:8.1f} us")

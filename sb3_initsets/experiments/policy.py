@@ -33,7 +33,8 @@ class GoalPolicy:
         goal_reached: the domain's vectorised success test (for relabelled rewards).
         agent: ``"dqn"`` (SB3 DQN) or ``"rainbow"`` (:class:`sb3_initsets.RainbowDQN`).
         her_k: relabelled copies per transition with goals achieved later in the same rollout.
-        Others are the algorithm's usual settings (Table 3: replay 3e5, start 1024, lr 1e-4).
+        Others are the algorithm's usual settings (Table 3: replay 3e5, start 1024, lr 1e-4);
+        ``algo_kwargs`` go to the algorithm's constructor unchanged (e.g. ``tau``).
     """
 
     def __init__(
@@ -53,6 +54,7 @@ class GoalPolicy:
         her_k: int = 4,
         net_arch: Sequence[int] = (64, 64),
         device: str = "cpu",
+        **algo_kwargs: Any,
     ) -> None:
         if agent not in AGENTS:
             raise ValueError(f"agent must be one of {AGENTS}, got {agent!r}")
@@ -77,6 +79,7 @@ class GoalPolicy:
             policy_kwargs={"net_arch": list(net_arch)},
             seed=seed,
             device=device,
+            **algo_kwargs,
         )
         if agent == "dqn":
             self.model = DQN(

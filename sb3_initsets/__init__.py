@@ -13,6 +13,14 @@ __version__ = "0.1.0"
 
 # public name -> module that defines it
 _LAZY: dict[str, str] = {
+    "IVF": "sb3_initsets.learners",
+    "InitiationClassifier": "sb3_initsets.learners",
+    "InitiationLearner": "sb3_initsets.learners",
+    "Optimism": "sb3_initsets.learners",
+    "IVFCallback": "sb3_initsets.callbacks",
+    "InitiationClassifierCallback": "sb3_initsets.callbacks",
+    "OptionReplayBuffer": "sb3_initsets.buffers",
+    "OptionHerReplayBuffer": "sb3_initsets.buffers",
     "RainbowDQN": "sb3_initsets.rainbow",
 }
 

@@ -134,8 +134,9 @@ class IVFCallback(_OptionCallback):
         builds one from the model's spaces in ``_init_callback``.
     :param ivf_kwargs: IVF constructor arguments (Table 4 defaults otherwise).
     :param train_freq: run IVF updates every ``train_freq`` env steps (callback calls).
-    :param gradient_steps: minibatch updates each time (default ratio 1/4 update per step, like
-        SB3 DQN's own ``train_freq=4, gradient_steps=1``).
+    :param gradient_steps: minibatch updates each time. The default, 4 every 32 steps, is 1/8
+        update per transition, sampled and converted in one batch; ``train_freq=16`` gives
+        SB3 DQN's own ratio of 1/4 (see docs/benchmarks.md for the cost of each).
     :param learning_starts: first update once the IVF replay holds this many transitions
         (default: the IVF batch size).
     :param bootstrap: ``"policy"`` bootstraps with the model's greedy action at s' (evaluates
@@ -154,8 +155,8 @@ class IVFCallback(_OptionCallback):
         ivf: IVF | None = None,
         *,
         ivf_kwargs: dict[str, Any] | None = None,
-        train_freq: int = 4,
-        gradient_steps: int = 1,
+        train_freq: int = 32,
+        gradient_steps: int = 4,
         learning_starts: int | None = None,
         bootstrap: str = "policy",
         save_path: str | os.PathLike | None = None,

@@ -62,7 +62,7 @@ def test_ivf_callback_learns_and_logs(algo, env_id, kw, tmp_path):
     model = _model(algo, _env(env_id), tmp_path, **kw)
     cb = IVFCallback(ivf_kwargs={"net_arch": (32, 32)})
     model.learn(300, callback=cb)
-    assert cb.ivf.size == 300 and cb.ivf.n_updates >= 50
+    assert cb.ivf.size == 300 and cb.ivf.n_updates == 4 * (300 // 32)  # 4 updates every 32 steps
     keys = _logged_keys(tmp_path)
     assert {
         "initiation/ivf_loss",

@@ -1,0 +1,56 @@
+"""Wall time of DQN ``learn`` with IVFCallback against without (same steps, same seed, one run).
+
+Usage:
+    python benchmarks/bench_ivf_callback.py [--steps 5000] [--threads 1] [--train-freq 32] [--gradient-steps 4]
+
+Prints a table; the figure to quote is the overhead ratio. ``--threads 1`` is the default
+because on a loaded 2-core machine torch's 2-thread OpenMP pool makes tiny reductions
+(``Tensor.max(dim)``, which SB3's DQN.train calls) about 1000x slower; that would inflate the
+baseline and flatter the overhead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import torch
+from stable_baselines3 import DQN
+
+import gym_options  # noqa: F401 - registers InitSet-*
+from sb3_initsets.callbacks import IVFCallback
+
+
+def run(steps: int, callback: IVFCallback | None, seed: int) -> float:
+    env = gym.make("InitSet-FourRooms-Symbolic-v0")
+    model = DQN("MultiInputPolicy", env, learning_starts=100, seed=seed, verbose=0)
+    t = time.perf_counter()
+    model.learn(steps, callback=callback)
+    return time.perf_counter() - t
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--steps", type=int, default=5000)
+    p.add_argument("--threads", type=int, default=1, help="torch.set_num_threads")
+    p.add_argument("--train-freq", type=int, default=32, help="IVFCallback(train_freq=...)")
+    p.add_argument("--gradient-steps", type=int, default=4, help="IVFCallback(gradient_steps=...)")
+    p.add_argument("--seed", type=int, default=0)
+    a = p.parse_args()
+    torch.set_num_threads(a.threads)
+    run(300, None, a.seed)  # warm-up (imports, first-call allocations)
+    base = run(a.steps, None, a.seed)
+    cb = IVFCallback(train_freq=a.train_freq, gradient_steps=a.gradient_steps)
+    with_cb = run(a.steps, cb, a.seed)
+    print(f"DQN on InitSet-FourRooms-Symbolic-v0, {a.steps} steps, torch threads {a.threads}")
+    print(f"{'run':<34}{'wall s':>9}{'steps/s':>10}")
+    print(f"{'DQN.learn':<34}{base:>9.2f}{a.steps / base:>10.0f}")
+    label = f"+ IVFCallback({a.gradient_steps}/{a.train_freq} steps)"
+    print(f"{label:<34}{with_cb:>9.2f}{a.steps / with_cb:>10.0f}")
+    print(f"IVF updates: {cb.ivf.n_updates}, replay: {cb.ivf.size}")
+    print(f"overhead: {with_cb / base - 1:+.1%}  (target < +30%)")
+
+
+if __name__ == "__main__":
+    main()

@@ -3,7 +3,7 @@
 Description:
     ALE Montezuma's Revenge (ROM shipped in ale-py) driven directly through ``ale_py.ALEInterface``
     with the standard preprocessing built in: frame skip 4 (max over the last two frames),
-    grayscale, area-resized to 84x84, 4-frame stack. Sticky actions are off by default
+    grayscale, area-resized to 84x84 (exact integer area average), 4-frame stack. Sticky actions are off by default
     (``repeat_action_probability=0.0``) so that a restore followed by the same actions replays
     exactly. Start states S0 are states of the first room where the player stands on a floor,
     away from the skull and without the key (see ``docs/montezuma.md`` and
@@ -111,23 +111,36 @@ def ram_to_pixel(x: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(x) + 2.5, 327 - np.asarray(y)
 
 
-def _area_weights(n_in: int, n_out: int) -> np.ndarray:
-    """(n_out, n_in) matrix averaging the input interval each output pixel covers (INTER_AREA)."""
-    scale = n_in / n_out
-    w = np.zeros((n_out, n_in), dtype=np.float32)
-    for i in range(n_out):
-        a, b = i * scale, (i + 1) * scale
-        for j in range(int(np.floor(a)), min(n_in, int(np.ceil(b)))):
-            w[i, j] = min(b, j + 1) - max(a, j)
-    return w / scale
+def _column_taps() -> tuple[np.ndarray, np.ndarray]:
+    """160 -> 84 area weights in integer units: output i covers [40 i, 40 i + 40) and input j
+    covers [21 j, 21 j + 21) in 1/21-pixel units; at most 3 inputs overlap an output."""
+    idx = np.zeros((IMG, 3), dtype=np.intp)
+    w = np.zeros((IMG, 3), dtype=np.uint16)
+    for i in range(IMG):
+        a, b = 40 * i, 40 * i + 40
+        js = [j for j in range(SCREEN[1]) if min(b, 21 * j + 21) > max(a, 21 * j)]
+        for k, j in enumerate(js):
+            idx[i, k], w[i, k] = j, min(b, 21 * j + 21) - max(a, 21 * j)
+        idx[i, len(js) :] = js[-1]
+    return idx, w
 
 
-_ROWS = _area_weights(SCREEN[0], IMG)
-_COLS = np.ascontiguousarray(_area_weights(SCREEN[1], IMG).T)
+_COL_IDX, _COL_W = _column_taps()
 
 
 def _resize(gray: np.ndarray) -> np.ndarray:
-    return (_ROWS @ gray.astype(np.float32) @ _COLS + 0.5).astype(np.uint8)
+    """210x160 -> 84x84 area average (as cv2.INTER_AREA), exact in integers, rounded half up.
+
+    Rows: every 5 input rows give 2 output rows with weights (2, 2, 1) and (1, 2, 2) / 5;
+    columns: the integer overlaps of :func:`_column_taps` / 40. No BLAS, no float rounding.
+    """
+    g = gray.reshape(IMG // 2, 5, SCREEN[1]).astype(np.uint16)
+    rows = np.empty((IMG, SCREEN[1]), dtype=np.uint16)
+    rows[0::2] = 2 * (g[:, 0] + g[:, 1]) + g[:, 2]
+    rows[1::2] = g[:, 2] + 2 * (g[:, 3] + g[:, 4])
+    i, w = _COL_IDX, _COL_W
+    s = rows[:, i[:, 0]] * w[:, 0] + rows[:, i[:, 1]] * w[:, 1] + rows[:, i[:, 2]] * w[:, 2]
+    return ((s + 100) // 200).astype(np.uint8)
 
 
 def load_start_states(domain: str) -> list[Snapshot]:

@@ -50,6 +50,11 @@ def test_spaces(env: gym.Env) -> None:
     assert d.observation_space == gym.spaces.Box(0, 255, (4, 84, 84), np.uint8)
     assert env.observation_space["desired_goal"] == d.goal_space
     assert d.option_names == list(OPTION_TARGETS)
+    # SB3 sees a channel-first image: CnnPolicy / MultiInputPolicy use it without a transpose
+    from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
+
+    sub = env.observation_space["observation"]
+    assert is_image_space(sub) and is_image_space_channels_first(sub)
 
 
 def test_every_start_state_restores_exactly(env: gym.Env, data: dict) -> None:

@@ -55,7 +55,7 @@ def bench(name: str, steps: int, resets: int, blocks: int) -> dict[str, float]:
         starts = iter(rng.integers(0, 250, resets))
         best["our_reset"] = max(
             best["our_reset"],
-            _rate(lambda: ours.reset(options={"start_state": int(next(starts))  # noqa: B023}), resets),
+            _rate(lambda it=starts: ours.reset(options={"start_state": int(next(it))}), resets),
         )
     ours.close()
     raw.close()

@@ -37,7 +37,7 @@ def main() -> None:
     print(
         f"{'task':<6} {'states':>6} {'grasps':>6} {'tried':>6} {'dup/bad':>7} {'<5 IK':>6} {'s':>6}"
     )
-    for i, name in enumerate(names):
+    for name in names:
         spec = TASKS[name]
         env = make_task(name)
         env.reset()
@@ -47,14 +47,14 @@ def main() -> None:
             approach=np.array(spec.approach),
             phi_max=spec.phi_max,
             bar_margin=spec.bar_margin,
-            seed=args.seed + 1000 * i,
+            seed=args.seed,  # the same seed for every task: runs of one task reproduce
             n_grasps=args.n_grasps,
             n_ik=args.n_ik,
         )
         dt = time.perf_counter() - t0
         env.close()
         path = args.out_dir / f"manipulation_{name}.npz"
-        np.savez_compressed(path, seed=np.int64(args.seed + 1000 * i), task=np.str_(name), **out)
+        np.savez_compressed(path, seed=np.int64(args.seed), task=np.str_(name), **out)
         tried, dups, short = out["stats"]
         print(
             f"{name:<6} {len(out['arm_qpos']):>6} {len(out['grasp_pos']):>6} {tried:>6} "

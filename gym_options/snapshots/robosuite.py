@@ -2,10 +2,12 @@
 
 robosuite keeps state outside MuJoCo that a physics restore alone would leave stale: each
 gripper's ``current_action`` (the Panda gripper integrates its command, 0.2 per step), the
-controllers' goals and cached kinematics, and the env's step counter. :class:`RobosuiteBackend`
+controllers' goals, cached kinematics and nullspace posture targets (``initial_joint``), and
+the env's step counter. :class:`RobosuiteBackend`
 captures the physics with ``mj_getState(mjSTATE_INTEGRATION)`` (time, qpos, qvel, act, warm
 start, ctrl, applied forces, mocap, ...) and restores it with ``mj_setState`` + ``mj_forward``,
-then puts the gripper commands back and resets every controller's goal to the restored pose
+then puts the gripper commands and nullspace targets back and resets every controller's goal
+to the restored pose
 (what robosuite's own reset does), so the first action after a restore is a delta from there.
 
 Example:
@@ -37,11 +39,15 @@ class RobosuiteState:
         gripper_actions: per robot, per arm (``robot.arms`` order), the gripper's
             ``current_action``.
         timestep: the env's step counter.
+        nullspace_targets: per robot, ``{part name: initial_joint}`` of its controllers: the
+            joint configuration OSC's nullspace torques pull the arm toward (robosuite sets it
+            to the home configuration when a controller is built). Parts left out keep theirs.
     """
 
     physics: np.ndarray
     gripper_actions: tuple[tuple[np.ndarray, ...], ...] = field(default=())
     timestep: int = 0
+    nullspace_targets: tuple[dict[str, np.ndarray], ...] = field(default=())
 
 
 def robosuite_env(env: Any) -> Any:
@@ -76,7 +82,15 @@ class RobosuiteBackend(SnapshotBackend):
             tuple(np.array(r.gripper[a].current_action, dtype=np.float64) for a in r.arms)
             for r in rs.robots
         )
-        return RobosuiteState(physics, grippers, int(rs.timestep))
+        targets = tuple(
+            {
+                name: np.array(c.initial_joint, dtype=np.float64)
+                for name, c in r.composite_controller.part_controllers.items()
+                if getattr(c, "initial_joint", None) is not None
+            }
+            for r in rs.robots
+        )
+        return RobosuiteState(physics, grippers, int(rs.timestep), targets)
 
     def physics_from_qpos(self, env: Any, qpos: np.ndarray) -> np.ndarray:
         """A physics vector for configuration ``qpos`` at rest (zero velocity), from the current one."""
@@ -108,6 +122,10 @@ class RobosuiteBackend(SnapshotBackend):
         for r, actions in zip(rs.robots, state.gripper_actions):
             for arm, a in zip(r.arms, actions):
                 r.gripper[arm].current_action = np.array(a, dtype=np.float64)
+        for r, targets in zip(rs.robots, state.nullspace_targets):
+            parts = r.composite_controller.part_controllers
+            for name, q in targets.items():
+                parts[name].initial_joint = np.array(q, dtype=np.float64)
         for r in rs.robots:
             cc = r.composite_controller
             cc.update_state()

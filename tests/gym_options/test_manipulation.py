@@ -153,7 +153,21 @@ def test_joint_limit_fails(view: gym.Env) -> None:
     assert d.failure_reason() is None
     data = d.sim_env.sim.data._data
     data.qpos[0] = d._arm_hi[0] + 0.01
-    assert d.at_joint_limit()
+    assert d.at_joint_limit() and d.failure_reason() == "joint_limit"
+
+
+def test_holding_still_keeps_the_start_configuration(view: gym.Env) -> None:
+    """Start states are rest states: the OSC nullspace target is the start configuration."""
+    d: ManipulationDomain = view.unwrapped
+    hold = np.zeros(13, dtype=np.float32)
+    hold[12] = 1.0
+    for i in (2, 131, 249):
+        d.reset(options={"start_state": i})
+        q0 = d.sim_env.sim.data.qpos[:7].copy()
+        for _ in range(10):
+            *_, term, _, info = d.step(hold)
+            assert not term, (i, info)
+        assert np.abs(d.sim_env.sim.data.qpos[:7] - q0).max() < 0.01, i
 
 
 def test_reward_only_for_new_maxima() -> None:

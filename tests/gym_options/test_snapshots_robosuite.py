@@ -52,6 +52,8 @@ def test_restore_resets_gripper_command_and_controller_goal(env: DoorEnv) -> Non
     np.testing.assert_array_equal(rs.robots[0].gripper["right"].current_action, [-1.0, 1.0])
     controller = rs.robots[0].part_controllers["right"]
     np.testing.assert_allclose(controller.goal_pos, controller.ref_pos)
+    # the nullspace posture target is the start configuration, not robosuite's home pose
+    np.testing.assert_array_equal(controller.initial_joint, env.start_state_data["arm_qpos"][0])
     eef = rs.sim.data.site_xpos[env._eef_site].copy()
     hold = np.zeros(13, np.float32)
     hold[12] = 1.0

@@ -59,6 +59,7 @@ from gym_options.domain import OptionsDomain
 from gym_options.errors import require
 from gym_options.options import Option
 from gym_options.snapshots.base import Snapshot
+from gym_options.snapshots.robosuite import RobosuiteBackend, RobosuiteState
 
 __all__ = [
     "ManipulationDomain",
@@ -199,8 +200,6 @@ class ManipulationDomain(gym.Env, OptionsDomain):
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon}")
         mujoco = require("mujoco", "robosuite")
-        from gym_options.snapshots.robosuite import RobosuiteBackend
-
         self._mujoco = mujoco
         self.task_spec = TASKS[self.spec_name]
         self.horizon = int(horizon)
@@ -319,9 +318,9 @@ class ManipulationDomain(gym.Env, OptionsDomain):
             qpos = base.copy()
             qpos[self._arm_q], qpos[self._grip_q], qpos[self._obj_q] = q, g, o
             physics = self.backend.physics_from_qpos(self.sim_env, qpos)
-            from gym_options.snapshots.robosuite import RobosuiteState
-
-            sim = RobosuiteState(physics, ((CLOSED.copy(),),), 0)
+            # the arm's nullspace posture target is the start configuration itself, so holding
+            # still keeps this IK solution instead of drifting toward robosuite's home pose
+            sim = RobosuiteState(physics, ((CLOSED.copy(),),), 0, ({"right": q.copy()},))
             label = f"grasp {int(data['grasp_index'][i])}, IK solution {i % 5}"
             snaps.append(Snapshot(self.snapshot_domain, ManipulationState(sim, float(o), 0), label))
         return snaps

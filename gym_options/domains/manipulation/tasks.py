@@ -191,5 +191,5 @@ class SlideTask(_ArticulatedTask):
 
     object_cls = SlideObject
     object_name = "Slide"
-    object_offset = (-0.08, 0.0, 0.0)
+    object_offset = (0.0, 0.0, 0.0)
     joint_goal = 0.12

@@ -8,7 +8,7 @@ venv:
 	@bash scripts/bootstrap.sh
 
 run: venv
-	$(PY) -m sb3_initsets.cli demo
+	$(PY) -m sb3_initsets.cli main
 
 test: venv
 	$(PY) -m ruff check .

@@ -73,14 +73,18 @@ class AccuracyConfig:
     epsilon_end: float = 0.05
     epsilon_decay_episodes: int = 10
     """Linear epsilon-greedy schedule of the option policy over episodes."""
-    policy_updates: int = 400
+    policy_updates: int = 1000
     """Policy minibatch updates after each episode (Algorithm 1's Rainbow update)."""
     ivf_updates: int = 400
     """IVF TD(0) minibatch updates after each episode (Algorithm 1's IVF update)."""
     her_k: int = 4
     """HER 'future' relabels per transition added to the policy's replay."""
-    policy_kwargs: dict[str, Any] = field(default_factory=dict)
-    """Extra keyword arguments for :class:`GoalPolicy` (buffer_size, learning_rate, net_arch...)."""
+    policy_kwargs: dict[str, Any] = field(
+        default_factory=lambda: {"learning_rate": 5e-4, "batch_size": 128, "tau": 0.01, "target_update_interval": 1}
+    )
+    """Keyword arguments for :class:`GoalPolicy`. Table 3's lr 1e-4 assumes an update per env
+    step; with ``policy_updates`` per sweep, 5e-4, batch 128 and a soft target (tau 0.01) learn
+    faster and steadier on FourRooms (measured, see docs/results.md)."""
     gestation: int | None = None
     """Rollouts of an option before its learned initiation set is used (None: learner default)."""
     learner_kwargs: dict[str, Any] = field(default_factory=dict)

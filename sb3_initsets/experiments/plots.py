@@ -89,9 +89,10 @@ def plot_run(result: Any, domain: Any) -> list[Path]:
         ax.set_xticks([])
         ax.set_yticks([])
         ax.set_aspect("equal")
-    axes[0][-1].legend(fontsize=6, loc="lower right")
+    handles, labels = axes[0][-1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
     fig.suptitle(f"Predicted vs true initiation sets, last episode: {label}", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(out / "maps.png", dpi=110)
     plt.close(fig)
     paths.append(out / "maps.png")
@@ -145,8 +146,12 @@ def compare_runs(run_dirs: Sequence[str | Path], out_dir: str | Path) -> str:
     for method, runs in groups.items():
         acc, acc_h = _band([np.array(r["overall_accuracy"]) for r in runs])
         size, size_h = _band([np.array(r["overall_true_size"]) for r in runs])
+
+        def ci(h: float, n: int = len(runs)) -> str:
+            return f" ± {h:.3f}" if n > 1 else " " * 8  # no band from a single seed
+
         lines.append(
-            f"{method:22s} {len(runs):5d} {acc[-1]:9.3f} ± {acc_h[-1]:.3f} {size[-1]:9.3f} ± {size_h[-1]:.3f}"
+            f"{method:22s} {len(runs):5d} {acc[-1]:9.3f}{ci(acc_h[-1])} {size[-1]:9.3f}{ci(size_h[-1])}"
         )
         rows.append((method, len(runs), acc[-1], acc_h[-1], size[-1], size_h[-1], acc.mean()))
     with open(out / "compare.csv", "w") as f:

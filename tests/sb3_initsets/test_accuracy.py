@@ -209,6 +209,6 @@ def test_cli_accuracy_and_compare(tmp_path, capsys) -> None:
         == 0
     )
     out = capsys.readouterr().out
-    assert "random" in out and "±" in out
+    assert "random" in out and "±" in out  # two seeds: a band
     for f in ["compare_accuracy.png", "compare_size.png", "compare.csv"]:
         assert (tmp_path / "cmp" / f).exists()

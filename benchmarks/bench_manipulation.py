@@ -74,7 +74,7 @@ def main() -> None:
     args = p.parse_args()
     print(
         f"{'task':<6} {'raw steps/s':>11} {'our steps/s':>11} {'ours/raw':>8} "
-        f"{'hard reset ms':>13} {'raw reset ms':>12} {'S0 reset ms':>11} {'raw/S0':>7}"
+        f"{'hard reset ms':>13} {'raw reset ms':>12} {'S0 reset ms':>11} {'raw/S0':>7} {'hard/S0':>7}"
     )
     for name in TASKS if args.task == "all" else [args.task]:
         b = bench(name, args.steps, args.resets, args.blocks)
@@ -82,7 +82,8 @@ def main() -> None:
             f"{name:<6} {b['raw_step']:>11.0f} {b['our_step']:>11.0f} "
             f"{b['our_step'] / b['raw_step']:>8.2f} {1e3 / b['hard_reset']:>13.1f} "
             f"{1e3 / b['raw_reset']:>12.2f} "
-            f"{1e3 / b['our_reset']:>11.2f} {b['our_reset'] / b['raw_reset']:>7.1f}"
+            f"{1e3 / b['our_reset']:>11.2f} {b['our_reset'] / b['raw_reset']:>7.1f} "
+            f"{b['our_reset'] / b['hard_reset']:>7.0f}"
         )
 
 

@@ -1,12 +1,14 @@
 """Array-backed sum tree (with a companion min tree) for proportional prioritized replay.
 
 Classes:
-    SumTree: leaf priorities in a flat binary heap; O(log n) batch updates and batch
-        prefix-sum search, vectorised over the batch with NumPy (the only Python loop is
-        over tree levels).
+    SumTree: leaf priorities in a ``branching``-ary tree stored level by level; batch updates
+        and batch prefix-sum search are vectorised over the batch with NumPy, and the only
+        Python loop is over tree levels (5 levels for 3e5 leaves with the default branching 16).
 
 Reference: Schaul et al., "Prioritized Experience Replay", ICLR 2016, Sec. 3.3 and Appendix B.2.1
-(proportional variant, sum-tree, stratified sampling).
+(proportional variant, sum-tree, stratified sampling). A wide tree does the same work as the
+binary one in the paper with about four times fewer levels, and on small batches NumPy's cost is
+per call, not per element.
 """
 
 from __future__ import annotations
@@ -19,13 +21,16 @@ __all__ = ["SumTree"]
 class SumTree:
     """Sum tree over ``capacity`` non-negative leaf values, plus a min tree over the same leaves.
 
-    The tree is a flat array of ``2 * n_leaves`` nodes (``n_leaves`` = ``capacity`` rounded up
-    to a power of two); node ``i`` has children ``2 i`` and ``2 i + 1``, the root is node 1 and
-    leaf ``j`` is node ``n_leaves + j``. Unused leaves hold 0 in the sum tree and ``inf`` in the
-    min tree, so they are never sampled and never are the minimum.
+    Level ``l`` (``0`` = root, ``depth`` = leaves) is a flat array of ``branching ** l`` nodes;
+    the children of node ``i`` at level ``l`` are nodes ``i * branching ... i * branching +
+    branching - 1`` at level ``l + 1``, i.e. row ``i`` of that level reshaped to
+    ``(-1, branching)``. Parents are recomputed from their children on every update (no running
+    deltas), so sums never drift. Unused leaves hold 0 in the sum tree and ``inf`` in the min
+    tree: they are never sampled and never the minimum.
 
     :param capacity: number of leaves (transitions) the tree can index.
-    :raises ValueError: if ``capacity`` is not a positive integer.
+    :param branching: children per node (>= 2).
+    :raises ValueError: if ``capacity`` is not a positive integer or ``branching < 2``.
 
     Example:
         >>> import numpy as np
@@ -37,47 +42,86 @@ class SumTree:
         [0, 2, 2]
     """
 
-    def __init__(self, capacity: int) -> None:
-        if not isinstance(capacity, (int, np.integer)) or isinstance(capacity, bool) or capacity < 1:
+    def __init__(self, capacity: int, branching: int = 16) -> None:
+        if (
+            not isinstance(capacity, (int, np.integer))
+            or isinstance(capacity, bool)
+            or capacity < 1
+        ):
             raise ValueError(f"SumTree capacity must be a positive integer, got {capacity!r}")
+        if (
+            not isinstance(branching, (int, np.integer))
+            or isinstance(branching, bool)
+            or branching < 2
+        ):
+            raise ValueError(f"SumTree branching must be an integer >= 2, got {branching!r}")
         self.capacity = int(capacity)
-        self._n_leaves = 1 << (self.capacity - 1).bit_length()
-        self._depth = self._n_leaves.bit_length() - 1  # number of edges from root to a leaf
-        self._sum = np.zeros(2 * self._n_leaves, dtype=np.float64)
-        self._min = np.full(2 * self._n_leaves, np.inf, dtype=np.float64)
+        self.branching = int(branching)
+        depth = 0
+        while self.branching**depth < self.capacity:
+            depth += 1
+        self.depth = depth
+        self._sums = [
+            np.zeros(self.branching**level, dtype=np.float64) for level in range(depth + 1)
+        ]
+        self._mins = [
+            np.full(self.branching**level, np.inf, dtype=np.float64) for level in range(depth + 1)
+        ]
+        # children of every node of level l, as rows: views of level l + 1
+        self._sum_rows = [level.reshape(-1, self.branching) for level in self._sums[1:]]
+        self._min_rows = [level.reshape(-1, self.branching) for level in self._mins[1:]]
+        self._child_ids = np.arange(self.branching)
 
     @property
     def total(self) -> float:
         """Sum of all leaf values."""
-        return float(self._sum[1])
+        return float(self._sums[0][0])
 
     @property
     def min(self) -> float:
         """Smallest value among leaves that were ever set (``inf`` if none)."""
-        return float(self._min[1])
+        return float(self._mins[0][0])
 
     def __len__(self) -> int:
         return self.capacity
 
     def __getitem__(self, indices: np.ndarray | int) -> np.ndarray:
         """Leaf values at ``indices``."""
-        return self._sum[np.asarray(indices) + self._n_leaves]
+        return self._sums[self.depth][indices]
 
     def clear(self) -> None:
         """Set every leaf back to empty (0 in the sum tree, ``inf`` in the min tree)."""
-        self._sum.fill(0.0)
-        self._min.fill(np.inf)
+        for level in self._sums:
+            level.fill(0.0)
+        for level in self._mins:
+            level.fill(np.inf)
 
     def update(self, indices: np.ndarray, values: np.ndarray | float) -> None:
         """Set leaf ``indices[k]`` to ``values[k]`` and refresh every ancestor.
 
-        Ancestors are recomputed from their children (not patched with deltas), so repeated
-        indices in one call are safe: the last value written to a leaf wins.
+        Ancestors are recomputed from their children, so repeated indices in one call are safe
+        (the last value written to a leaf wins; a parent listed twice gets the same value twice).
 
         :param indices: leaf indices in ``[0, capacity)``, shape ``(k,)``.
         :param values: non-negative finite values, shape ``(k,)`` or a scalar.
         :raises ValueError: on an index out of range or a negative / non-finite value.
         """
+        if np.ndim(indices) == 0 or len(indices) == 1:
+            # Scalar fast path (one env adding one transition per step)
+            index = int(np.reshape(indices, -1)[0])
+            value = float(np.reshape(values, -1)[0])
+            if not 0 <= index < self.capacity:
+                raise ValueError(f"SumTree index must be in [0, {self.capacity}), got {index}")
+            if not 0.0 <= value < np.inf:
+                raise ValueError(f"SumTree values must be finite and >= 0, got {value}")
+            self._sums[self.depth][index] = value
+            self._mins[self.depth][index] = value
+            for level in range(self.depth - 1, -1, -1):
+                index //= self.branching
+                self._sums[level][index] = self._sum_rows[level][index].sum()
+                self._mins[level][index] = self._min_rows[level][index].min()
+            return
+
         indices = np.asarray(indices, dtype=np.int64).reshape(-1)
         values = np.asarray(values, dtype=np.float64)
         if indices.size == 0:
@@ -85,58 +129,52 @@ class SumTree:
         if indices.min() < 0 or indices.max() >= self.capacity:
             bad = indices[(indices < 0) | (indices >= self.capacity)][0]
             raise ValueError(f"SumTree index must be in [0, {self.capacity}), got {int(bad)}")
-        if not np.all(np.isfinite(values)) or np.any(values < 0):
-            bad_values = values.reshape(-1)
-            bad = bad_values[~np.isfinite(bad_values) | (bad_values < 0)][0]
+        if not (np.all(np.isfinite(values)) and np.all(values >= 0)):
+            flat_values = np.broadcast_to(values, indices.shape)
+            bad = flat_values[~np.isfinite(flat_values) | (flat_values < 0)][0]
             raise ValueError(f"SumTree values must be finite and >= 0, got {float(bad)}")
-
-        nodes = indices + self._n_leaves
-        self._sum[nodes] = values
-        self._min[nodes] = values
-        if nodes.size == 1:
-            # Scalar fast path (one env adding one transition per step): plain float arithmetic
-            # on the level walk is several times cheaper than tiny NumPy calls per level.
-            node = int(nodes[0]) >> 1
-            total, mins = self._sum, self._min
-            while node >= 1:
-                left = 2 * node
-                total[node] = total[left] + total[left + 1]
-                mins[node] = min(mins[left], mins[left + 1])
-                node >>= 1
-            return
-        nodes = np.unique(nodes >> 1)
-        for _ in range(self._depth):
-            left = 2 * nodes
-            self._sum[nodes] = self._sum[left] + self._sum[left + 1]
-            self._min[nodes] = np.minimum(self._min[left], self._min[left + 1])
-            # nodes stays sorted, so de-duplicating parents only needs neighbour comparison
-            parents = nodes >> 1
-            keep = np.empty(parents.shape, dtype=bool)
-            keep[0] = True
-            np.not_equal(parents[1:], parents[:-1], out=keep[1:])
-            nodes = parents[keep]
+        self._sums[self.depth][indices] = values
+        self._mins[self.depth][indices] = values
+        for level in range(self.depth - 1, -1, -1):
+            indices = indices // self.branching
+            self._sums[level][indices] = self._sum_rows[level][indices].sum(axis=1)
+            self._mins[level][indices] = self._min_rows[level][indices].min(axis=1)
 
     def find_prefix_sum(self, values: np.ndarray) -> np.ndarray:
         """For each ``u`` in ``values``, the leaf ``j`` with ``cumsum[j-1] <= u < cumsum[j]``.
 
-        Every returned leaf has a strictly positive value (floating-point overshoot past the
-        last non-empty leaf is clamped to it), provided ``total > 0``.
+        Every returned leaf has a strictly positive value: zero-valued leaves are skipped, and a
+        target at or past ``total`` (rounding) maps to the last leaf with a positive value.
 
         :param values: prefix sums in ``[0, total)``, shape ``(k,)``.
         :return: leaf indices, shape ``(k,)``, dtype int64.
         :raises ValueError: if the tree is empty (``total == 0``).
         """
-        if not self._sum[1] > 0:
+        if not self._sums[0][0] > 0:
             raise ValueError(f"Cannot sample from a SumTree whose total is {self.total}")
-        remaining = np.asarray(values, dtype=np.float64).copy()
-        nodes = np.ones(remaining.shape, dtype=np.int64)
-        for _ in range(self._depth):
-            left = 2 * nodes
-            left_sum = self._sum[left]
-            go_right = (remaining >= left_sum) & (self._sum[left + 1] > 0)
-            remaining -= np.where(go_right, left_sum, 0.0)
-            nodes = left + go_right
-        return nodes - self._n_leaves
+        remaining = np.asarray(values, dtype=np.float64).reshape(-1, 1).copy()
+        nodes = np.zeros(remaining.shape[0], dtype=np.int64)
+        row_starts = np.arange(remaining.shape[0]) * self.branching
+        last_child = self.branching - 1
+        for level in range(self.depth):
+            children = self._sum_rows[level][nodes]  # (k, branching)
+            cumulative = np.cumsum(children, axis=1)
+            # first child whose cumulative sum exceeds the target (zero-mass children are
+            # skipped automatically); clamped in case rounding put the target past the end
+            choice = np.minimum((cumulative <= remaining).sum(axis=1), last_child)
+            remaining -= (cumulative - children).reshape(-1)[row_starts + choice][:, None]
+            nodes = nodes * self.branching + choice
+        empty = self._sums[self.depth][nodes] <= 0
+        if empty.any():
+            # Only after a rounding overshoot into trailing empty leaves: map those targets to
+            # the last leaf with mass below the overshoot (exact, O(capacity), very rare).
+            leaves = self._sums[self.depth][: self.capacity]
+            last_nonempty = np.flatnonzero(leaves > 0)
+            order = np.searchsorted(
+                np.cumsum(leaves[last_nonempty]), np.asarray(values)[empty], side="right"
+            )
+            nodes[empty] = last_nonempty[np.minimum(order, len(last_nonempty) - 1)]
+        return nodes
 
     def sample(self, batch_size: int, rng: np.random.Generator | None = None) -> np.ndarray:
         """Stratified proportional sampling: one draw from each of ``batch_size`` equal segments.
@@ -148,7 +186,6 @@ class SumTree:
             Stable-Baselines3 seeds through ``set_random_seed``).
         :return: leaf indices, shape ``(batch_size,)``.
         """
-        uniform = rng.random(batch_size) if rng is not None else np.random.random(batch_size)
-        total = self.total
-        targets = (np.arange(batch_size, dtype=np.float64) + uniform) * (total / batch_size)
+        uniform = rng.random(batch_size) if rng is not None else np.random.random(batch_size)  # noqa: NPY002  (SB3 seeds the global RNG)
+        targets = (np.arange(batch_size, dtype=np.float64) + uniform) * (self.total / batch_size)
         return self.find_prefix_sum(targets)

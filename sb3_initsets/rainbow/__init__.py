@@ -1,0 +1,26 @@
+"""Rainbow DQN for Stable-Baselines3 (prioritized n-step replay, double-Q, dueling, C51, noisy nets).
+
+Exports :class:`RainbowDQN`, its policies (``MlpPolicy``, ``CnnPolicy``, ``MultiInputPolicy``)
+and :func:`categorical_projection`.
+"""
+
+from sb3_initsets.rainbow.policies import (
+    CnnPolicy,
+    MlpPolicy,
+    MultiInputPolicy,
+    NoisyLinear,
+    RainbowNetwork,
+    RainbowPolicy,
+)
+from sb3_initsets.rainbow.rainbow import RainbowDQN, categorical_projection
+
+__all__ = [
+    "CnnPolicy",
+    "MlpPolicy",
+    "MultiInputPolicy",
+    "NoisyLinear",
+    "RainbowDQN",
+    "RainbowNetwork",
+    "RainbowPolicy",
+    "categorical_projection",
+]

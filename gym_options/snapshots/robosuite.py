@@ -11,9 +11,13 @@ to the restored pose
 (what robosuite's own reset does), so the first action after a restore is a delta from there.
 
 Example:
-    >>> from gym_options.snapshots.robosuite import RobosuiteBackend  # doctest: +SKIP
-    >>> backend = RobosuiteBackend(); s = backend.capture(env)        # doctest: +SKIP
-    >>> backend.restore(env, s)                                       # doctest: +SKIP
+    >>> from gym_options.domains.manipulation import DoorEnv
+    >>> from gym_options.snapshots.robosuite import RobosuiteBackend
+    >>> env = DoorEnv(); _ = env.reset(options={"start_state": 0})
+    >>> backend = RobosuiteBackend(); saved = backend.capture(env)
+    >>> _ = env.step(env.action_space.sample()); backend.restore(env, saved)
+    >>> bool((env.sim_env.sim.data.qpos[:7] == env.start_state_data["arm_qpos"][0]).all())
+    True
 """
 
 from __future__ import annotations

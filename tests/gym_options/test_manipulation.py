@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import doctest
 import re
 
 import gymnasium as gym
@@ -217,3 +218,14 @@ def test_constructor_errors(tmp_path) -> None:  # noqa: ANN001
         ValueError, match=re.escape("'arm_qpos' must be an (N, 7) array, got (3, 6)")
     ):
         DoorEnv(start_states=str(bad))
+
+
+@pytest.mark.parametrize(
+    "module", ["gym_options.domains.manipulation.base", "gym_options.snapshots.robosuite"]
+)
+def test_docstring_examples_run(module: str) -> None:
+    import importlib
+
+    mod = importlib.import_module(module)
+    result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0

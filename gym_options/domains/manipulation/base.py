@@ -480,7 +480,19 @@ def scripted_action(env: ManipulationDomain, *, speed: float = 0.5, kp: float = 
 
 
 class DoorEnv(ManipulationDomain):
-    """InitSet-Door: open robosuite's door (no latch) to 0.3 rad; option ``open``."""
+    """InitSet-Door: open robosuite's door (no latch) to 0.3 rad; option ``open``.
+
+    Example:
+        >>> from gym_options.domains.manipulation import DoorEnv, scripted_action
+        >>> env = DoorEnv(); obs, info = env.reset(options={"start_state": 0})
+        >>> obs.shape, env.option_names, env.joint_goal, len(env.start_states)
+        ((48,), ['open'], 0.3, 250)
+        >>> for _ in range(20):
+        ...     obs, reward, terminated, truncated, info = env.step(scripted_action(env))
+        ...     if terminated: break
+        >>> info["is_success"], info["failure"]
+        (True, None)
+    """
 
     spec_name = "door"
 

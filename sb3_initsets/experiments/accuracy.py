@@ -80,7 +80,12 @@ class AccuracyConfig:
     her_k: int = 4
     """HER 'future' relabels per transition added to the policy's replay."""
     policy_kwargs: dict[str, Any] = field(
-        default_factory=lambda: {"learning_rate": 5e-4, "batch_size": 128, "tau": 0.01, "target_update_interval": 1}
+        default_factory=lambda: {
+            "learning_rate": 5e-4,
+            "batch_size": 128,
+            "tau": 0.01,
+            "target_update_interval": 1,
+        }
     )
     """Keyword arguments for :class:`GoalPolicy`. Table 3's lr 1e-4 assumes an update per env
     step; with ``policy_updates`` per sweep, 5e-4, batch 128 and a soft target (tau 0.01) learn

@@ -347,8 +347,8 @@ class RainbowDQN(OffPolicyAlgorithm):
     def _get_policy_from_name(self, policy_name: str) -> type[BasePolicy]:
         if policy_name in self.policy_aliases:
             return self.policy_aliases[policy_name]
-        close = difflib.get_close_matches(policy_name, list(self.policy_aliases), n=2)
-        hint = f" Did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+        close = difflib.get_close_matches(policy_name, list(self.policy_aliases), n=1)
+        hint = f" Did you mean {close[0]!r}?" if close else ""
         raise ValueError(
             f"Unknown RainbowDQN policy {policy_name!r}; expected one of {sorted(self.policy_aliases)}.{hint}"
         )

@@ -1,0 +1,459 @@
+"""Tests for sb3_initsets.rainbow (RainbowDQN, its policies and the C51 projection)."""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.envs import BitFlippingEnv
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.logger import KVWriter, Logger
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.her import HerReplayBuffer
+from torch.nn import functional as F
+
+from sb3_initsets import RainbowDQN
+from sb3_initsets.common.prioritized_buffer import (
+    DictPrioritizedReplayBuffer,
+    PrioritizedReplayBuffer,
+)
+from sb3_initsets.rainbow import NoisyLinear, RainbowPolicy, categorical_projection
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    n = th.get_num_threads()
+    th.set_num_threads(1)
+    yield
+    th.set_num_threads(n)
+
+
+# tiny nets and buffers: a few hundred steps train in well under a second
+TINY: dict[str, Any] = dict(
+    learning_starts=64,
+    buffer_size=2_000,
+    batch_size=16,
+    train_freq=2,
+    target_update_interval=50,
+    policy_kwargs=dict(net_arch=[16]),
+)
+COMPONENTS = ("prioritized_replay", "n_steps", "double_q", "dueling", "distributional", "noisy")
+ALL_ON = dict(
+    prioritized_replay=True, n_steps=3, double_q=True, dueling=True, distributional=True, noisy=True
+)
+ALL_OFF = dict(
+    prioritized_replay=False,
+    n_steps=1,
+    double_q=False,
+    dueling=False,
+    distributional=False,
+    noisy=False,
+)
+
+
+def _toggle(base: dict[str, Any], name: str) -> dict[str, Any]:
+    other = ALL_OFF if base is ALL_ON else ALL_ON
+    return {**base, name: other[name]}
+
+
+CONFIGS = {"rainbow": ALL_ON, "dqn": ALL_OFF}
+CONFIGS.update({f"rainbow-without-{c}": _toggle(ALL_ON, c) for c in COMPONENTS})
+CONFIGS.update({f"dqn-with-{c}": _toggle(ALL_OFF, c) for c in COMPONENTS})
+
+
+class Capture(KVWriter):
+    """An SB3 logger output that keeps every dumped record."""
+
+    def __init__(self) -> None:
+        self.records: list[dict[str, Any]] = []
+
+    def write(
+        self, key_values: dict[str, Any], key_excluded: dict[str, Any], step: int = 0
+    ) -> None:
+        self.records.append(dict(key_values))
+
+
+class GoalImageEnv(gym.Env):
+    """Tiny goal-conditioned env with an image + goal vector Dict observation (pi(s, g) shape).
+
+    The image shows a bright column at the agent's x; the goal is a target x in [0, 1]; actions
+    move left / stay / right; reward 1 on reaching the goal, episodes of at most 8 steps.
+    """
+
+    def __init__(self) -> None:
+        self.observation_space = spaces.Dict(
+            {
+                "image": spaces.Box(0, 255, (36, 36, 1), np.uint8),
+                "goal": spaces.Box(0.0, 1.0, (2,), np.float32),
+            }
+        )
+        self.action_space = spaces.Discrete(3)
+        self._x, self._goal, self._t = 0, 0, 0
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        image = np.zeros((36, 36, 1), np.uint8)
+        image[:, 4 * self._x : 4 * self._x + 4] = 255
+        return {"image": image, "goal": np.array([self._goal / 8, 1.0], np.float32)}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._x, self._goal = (int(v) for v in self.np_random.integers(0, 9, size=2))
+        self._t = 0
+        return self._obs(), {}
+
+    def step(self, action: int):
+        self._x = int(np.clip(self._x + int(action) - 1, 0, 8))
+        self._t += 1
+        success = self._x == self._goal
+        return (
+            self._obs(),
+            float(success),
+            success,
+            self._t >= 8 and not success,
+            {"is_success": success},
+        )
+
+
+# -- training with each component on and off ------------------------------------------------
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_each_component_on_and_off_trains(name: str) -> None:
+    config = CONFIGS[name]
+    model = RainbowDQN("MlpPolicy", "CartPole-v1", seed=0, **TINY, **config)
+    capture = Capture()
+    model.set_logger(Logger(folder=None, output_formats=[capture]))
+    model.learn(300, log_interval=1)
+    assert model.num_timesteps == 300 and model._n_updates > 0
+
+    buffer = model.replay_buffer
+    assert isinstance(buffer, PrioritizedReplayBuffer)
+    assert (buffer.tree is not None) == config["prioritized_replay"]
+    assert buffer.n_steps == config["n_steps"]
+    has_noisy = any(isinstance(m, NoisyLinear) for m in model.q_net.modules())
+    assert has_noisy == config["noisy"]
+    out = model.q_net(model.q_net.obs_to_tensor(model.env.reset())[0])
+    assert out.shape == ((1, 2, 51) if config["distributional"] else (1, 2))
+    assert model.exploration_rate == (0.0 if config["noisy"] else pytest.approx(0.05))
+
+    losses = [r["train/loss"] for r in capture.records if "train/loss" in r]
+    assert losses and np.isfinite(losses).all()
+    betas = [r["train/prioritized_beta"] for r in capture.records if "train/prioritized_beta" in r]
+    if config["prioritized_replay"]:  # annealed from 0.4 towards 1 over learn()
+        assert 0.4 < betas[0] <= betas[-1] <= 1.0 and betas[-1] > 0.9
+    else:
+        assert betas == []
+
+
+# -- the loss and the priorities --------------------------------------------------------------
+
+
+class RecordingBuffer(PrioritizedReplayBuffer):
+    """Keeps the last sampled batch and the priorities written back for it."""
+
+    def sample(self, *args: Any, **kwargs: Any):  # type: ignore[override]
+        self.last_batch = super().sample(*args, **kwargs)
+        return self.last_batch
+
+    def update_priorities(self, indices: np.ndarray, priorities: np.ndarray) -> None:
+        self.last_priorities = np.asarray(priorities).copy()
+        super().update_priorities(indices, priorities)
+
+
+@pytest.mark.parametrize("distributional", [False, True])
+@pytest.mark.parametrize("double_q", [False, True])
+def test_priorities_are_td_errors_or_kl_of_the_targets(
+    distributional: bool, double_q: bool
+) -> None:
+    # learning_rate=0 freezes the networks, so the targets can be recomputed after train()
+    model = RainbowDQN(
+        "MlpPolicy",
+        "CartPole-v1",
+        learning_rate=0.0,
+        replay_buffer_class=RecordingBuffer,
+        seed=0,
+        **{**TINY, "target_update_interval": 10_000},
+        **{**ALL_ON, "noisy": False, "distributional": distributional, "double_q": double_q},
+    )
+    with th.no_grad():  # make the target net differ from the online net
+        for p in model.q_net_target.parameters():
+            p.add_(0.1 * th.randn_like(p))
+    model.learn(100)
+    model.train(gradient_steps=1, batch_size=16)
+    buffer = model.replay_buffer
+    assert isinstance(buffer, RecordingBuffer)
+    batch, priorities = buffer.last_batch, buffer.last_priorities
+    rows = th.arange(16)
+    actions = batch.actions.long().reshape(-1)
+    with th.no_grad():
+        chooser = model.q_net if double_q else model.q_net_target
+        next_actions = chooser.q_values(batch.next_observations).argmax(dim=1)
+        target_out = model.q_net_target(batch.next_observations)[rows, next_actions]
+        current = model.q_net(batch.observations)[rows, actions]
+        not_done = 1.0 - batch.dones
+        if distributional:
+            support = th.linspace(-10, 10, 51)
+            target = categorical_projection(
+                F.softmax(target_out, -1), batch.rewards, batch.dones, batch.discounts, support
+            )
+            expected = (th.special.xlogy(target, target) - target * F.log_softmax(current, -1)).sum(
+                -1
+            )
+        else:
+            target = (
+                batch.rewards.reshape(-1)
+                + not_done.reshape(-1) * batch.discounts.reshape(-1) * target_out
+            )
+            expected = (current - target).abs()
+    np.testing.assert_allclose(priorities, expected.numpy(), rtol=1e-5, atol=1e-6)
+    # and they reached the tree: leaf = (priority + eps) ** alpha
+    tree = buffer.tree
+    assert tree is not None
+    np.testing.assert_allclose(tree[batch.indices], (priorities + 1e-6) ** 0.5, rtol=1e-5)
+
+
+def test_categorical_projection_is_exact_on_hand_computed_cases() -> None:
+    support = th.tensor([-1.0, 0.0, 1.0])
+    p = th.tensor([[0.2, 0.3, 0.5]])
+    zero, one = th.tensor([[0.0]]), th.tensor([[1.0]])
+
+    def project(reward: float, done: th.Tensor, discount: float) -> list[float]:
+        return categorical_projection(p, th.tensor([[reward]]), done, discount, support)[0].tolist()
+
+    # r = 0.5, gamma = 1: atoms -1, 0, 1 -> -0.5, 0.5, 1.5 (clipped to 1)
+    assert project(0.5, zero, 1.0) == pytest.approx([0.1, 0.25, 0.65])
+    # gamma = 0.5: -> -0.5, 0, 0.5; the atom on a support point keeps all its mass
+    assert project(0.0, zero, 0.5) == pytest.approx([0.1, 0.65, 0.25])
+    # r = 0, gamma = 1: the identity
+    assert project(0.0, zero, 1.0) == pytest.approx([0.2, 0.3, 0.5])
+    # terminal: everything on r = 0.5, split between 0 and 1; r beyond the support is clipped
+    assert project(0.5, one, 0.99) == pytest.approx([0.0, 0.5, 0.5])
+    assert project(-7.0, one, 0.99) == pytest.approx([1.0, 0.0, 0.0])
+    # per-sample discounts (n-step) and mass conservation on a random batch
+    rng = th.Generator().manual_seed(0)
+    probs = th.softmax(th.randn(64, 51, generator=rng), dim=-1)
+    rewards = 5 * th.randn(64, 1, generator=rng)
+    dones = (th.rand(64, 1, generator=rng) < 0.3).float()
+    discounts = 0.99 ** th.randint(1, 4, (64, 1), generator=rng).float()
+    projected = categorical_projection(probs, rewards, dones, discounts, th.linspace(-10, 10, 51))
+    assert th.allclose(projected.sum(-1), th.ones(64), atol=1e-5) and (projected >= 0).all()
+
+
+# -- noisy layers and exploration ---------------------------------------------------------------
+
+
+def test_noisy_linear_initialisation_and_noise() -> None:
+    th.manual_seed(0)
+    layer = NoisyLinear(16, 4, sigma_0=0.5)
+    assert th.allclose(layer.weight_sigma, th.full((4, 16), 0.5 / 4.0))  # sigma_0 / sqrt(p)
+    assert layer.weight_mu.abs().max() <= 1 / 4.0
+    x = th.randn(8, 16)
+    assert th.equal(layer(x, use_noise=False), F.linear(x, layer.weight_mu, layer.bias_mu))
+    noisy = layer(x)
+    weight = layer.weight_mu + layer.weight_sigma * th.outer(layer.eps_out, layer.eps_in)
+    expected = F.linear(x, weight, layer.bias_mu + layer.bias_sigma * layer.eps_out)
+    assert th.allclose(noisy, expected, atol=1e-6)
+    with th.no_grad():  # the cached no-autograd path gives the same values
+        assert th.allclose(layer(x), expected, atol=1e-6)
+        layer.reset_noise()
+        assert not th.allclose(layer(x), expected)
+        layer.weight_mu.add_(1.0)  # an in-place parameter update invalidates the cache
+        assert th.allclose(
+            layer(x) - layer(x, use_noise=False),
+            layer(x) - F.linear(x, layer.weight_mu, layer.bias_mu),
+        )
+    with pytest.raises(ValueError, match=re.escape("NoisyLinear sigma_0 must be >= 0, got -1.0")):
+        NoisyLinear(2, 2, sigma_0=-1.0)
+
+
+def test_deterministic_predict_ignores_noise_and_epsilon_defaults() -> None:
+    model = RainbowDQN("MlpPolicy", "CartPole-v1", seed=0, **TINY)
+    assert (model.exploration_initial_eps, model.exploration_final_eps) == (0.0, 0.0)
+    plain = RainbowDQN("MlpPolicy", "CartPole-v1", seed=0, noisy=False, **TINY)
+    assert (plain.exploration_initial_eps, plain.exploration_final_eps) == (1.0, 0.05)
+
+    obs = np.random.default_rng(0).normal(size=(32, 4)).astype(np.float32)
+    first, _ = model.predict(obs, deterministic=True)
+    model.policy.reset_noise()
+    second, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(first, second)
+    q_noisy = model.q_net.q_values(th.as_tensor(obs))
+    model.policy.reset_noise()
+    assert not th.allclose(q_noisy, model.q_net.q_values(th.as_tensor(obs)))
+
+
+# -- observations, buffers, envs ----------------------------------------------------------------
+
+
+def test_dict_observations_with_prioritized_n_step_replay() -> None:
+    model = RainbowDQN(
+        "MultiInputPolicy",
+        GoalImageEnv(),
+        seed=0,
+        **{
+            **TINY,
+            "policy_kwargs": dict(net_arch=[16], features_extractor_kwargs=dict(cnn_output_dim=8)),
+        },
+    )
+    assert isinstance(model.replay_buffer, DictPrioritizedReplayBuffer)
+    model.learn(200)
+    batch = model.replay_buffer.sample(8, beta=0.5)
+    assert set(batch.observations) == {"image", "goal"}
+    assert batch.observations["image"].shape == (
+        8,
+        1,
+        36,
+        36,
+    )  # channel-first after VecTransposeImage
+    action, _ = model.predict(model.env.reset(), deterministic=True)
+    assert action.shape == (1,)
+
+
+def test_cnn_policy_on_images() -> None:
+    env = gym.wrappers.TransformObservation(
+        GoalImageEnv(), lambda obs: obs["image"], spaces.Box(0, 255, (36, 36, 1), np.uint8)
+    )
+    model = RainbowDQN(
+        "CnnPolicy",
+        env,
+        seed=0,
+        **{**TINY, "policy_kwargs": dict(features_extractor_kwargs=dict(features_dim=16))},
+    )
+    model.learn(150)
+    assert model.q_net.features_extractor.__class__.__name__ == "NatureCNN"
+
+
+def test_her_replay_buffer_with_one_step_uniform_replay() -> None:
+    env = BitFlippingEnv(n_bits=4, continuous=False, max_steps=4)
+    her = dict(replay_buffer_class=HerReplayBuffer, replay_buffer_kwargs=dict(n_sampled_goal=4))
+    model = RainbowDQN(
+        "MultiInputPolicy", env, seed=0, n_steps=1, prioritized_replay=False, **her, **TINY
+    )
+    assert isinstance(model.replay_buffer, HerReplayBuffer)
+    model.learn(200)
+    assert model._n_updates > 0
+
+    message = (
+        "RainbowDQN supports replay_buffer_class=HerReplayBuffer only with n_steps=1 and "
+        "prioritized_replay=False (got n_steps=3, prioritized_replay=True): HER relabels desired "
+        "goals when a batch is sampled"
+    )
+    with pytest.raises(NotImplementedError, match=re.escape(message)):
+        RainbowDQN("MultiInputPolicy", env, **her, **TINY)
+
+
+@pytest.mark.filterwarnings("ignore:rich is experimental")
+def test_vectorised_envs_and_progress_bar() -> None:
+    env = make_vec_env("CartPole-v1", n_envs=2, seed=0)
+    model = RainbowDQN("MlpPolicy", env, seed=0, **TINY)
+    model.learn(300, progress_bar=True)
+    assert model.num_timesteps == 300
+    assert model.replay_buffer.n_envs == 2 and model.replay_buffer.size() == 150
+
+
+def test_save_load_round_trip(tmp_path) -> None:
+    model = RainbowDQN("MlpPolicy", "CartPole-v1", seed=0, **TINY)
+    model.learn(200)
+    obs = np.random.default_rng(1).normal(size=(64, 4)).astype(np.float32)
+    actions, _ = model.predict(obs, deterministic=True)
+    q_values = model.q_net.q_values(th.as_tensor(obs), use_noise=False)
+    model.save(tmp_path / "rainbow.zip")
+
+    loaded = RainbowDQN.load(tmp_path / "rainbow.zip", env=gym.make("CartPole-v1"))
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], actions)
+    assert th.equal(loaded.q_net.q_values(th.as_tensor(obs), use_noise=False), q_values)
+    assert (loaded.n_steps, loaded.distributional, loaded.noisy, loaded.v_max) == (
+        3,
+        True,
+        True,
+        10.0,
+    )
+    assert (
+        isinstance(loaded.replay_buffer, PrioritizedReplayBuffer)
+        and loaded.replay_buffer.n_steps == 3
+    )
+    loaded.learn(100, reset_num_timesteps=False)  # and it keeps training
+    assert loaded.num_timesteps == 300
+
+    model.policy.save(tmp_path / "policy.pth")  # the policy alone, as SB3 users do
+    policy = RainbowPolicy.load(tmp_path / "policy.pth")
+    np.testing.assert_array_equal(policy.predict(obs, deterministic=True)[0], actions)
+
+
+# -- bad input ----------------------------------------------------------------------------------
+
+
+def test_bad_input_raises_actionable_errors() -> None:
+    with pytest.raises(
+        ValueError, match=re.escape("RainbowDQN n_steps must be an integer >= 1, got 0")
+    ):
+        RainbowDQN("MlpPolicy", "CartPole-v1", n_steps=0)
+    message = (
+        "Unknown RainbowDQN policy 'MlpPolcy'; expected one of "
+        "['CnnPolicy', 'MlpPolicy', 'MultiInputPolicy']. Did you mean 'MlpPolicy'?"
+    )
+    with pytest.raises(ValueError, match=re.escape(message)):
+        RainbowDQN("MlpPolcy", "CartPole-v1")
+    with pytest.raises(
+        TypeError,
+        match=re.escape(
+            "RainbowDQN requires a Discrete action space, got Box(-2.0, 2.0, (1,), float32)"
+        ),
+    ):
+        RainbowDQN("MlpPolicy", "Pendulum-v1")
+    with pytest.raises(
+        ValueError, match=re.escape("v_min must be < v_max, got v_min=1.0, v_max=1.0")
+    ):
+        RainbowDQN("MlpPolicy", "CartPole-v1", v_min=1.0, v_max=1.0)
+    with pytest.raises(
+        ValueError, match=re.escape("Set dueling as RainbowDQN arguments, not in policy_kwargs")
+    ):
+        RainbowDQN("MlpPolicy", "CartPole-v1", policy_kwargs=dict(dueling=False))
+    with pytest.raises(ValueError, match=re.escape("Set n_steps through RainbowDQN")):
+        RainbowDQN("MlpPolicy", "CartPole-v1", replay_buffer_kwargs=dict(n_steps=5))
+    with pytest.raises(
+        ValueError, match=re.escape("prioritized_replay_beta0 must be in [0, 1], got 2.0")
+    ):
+        RainbowDQN("MlpPolicy", "CartPole-v1", prioritized_replay_beta0=2.0)
+    with pytest.raises(
+        NotImplementedError,
+        match=re.escape("ReplayBuffer computes neither n-step returns nor priorities"),
+    ):
+        from stable_baselines3.common.buffers import ReplayBuffer
+
+        RainbowDQN("MlpPolicy", "CartPole-v1", replay_buffer_class=ReplayBuffer)
+
+
+# -- it learns ----------------------------------------------------------------------------------
+
+CARTPOLE = dict(
+    learning_rate=1e-3,
+    buffer_size=20_000,
+    learning_starts=500,
+    batch_size=64,
+    train_freq=4,
+    gradient_steps=2,
+    target_update_interval=250,
+    v_min=0.0,
+    v_max=100.0,
+    noisy_std=0.1,
+    policy_kwargs=dict(net_arch=[64, 64]),
+)
+
+
+def test_learns_cartpole() -> None:
+    # Full Rainbow (all six components). Random play scores ~22; after 10k steps the greedy
+    # policy scored 201-207 on seeds 0-1 during development. Threshold: mean return >= 100
+    # over 10 deterministic episodes. ~20 s on one core.
+    model = RainbowDQN("MlpPolicy", "CartPole-v1", seed=0, **CARTPOLE)
+    model.learn(10_000)
+    mean_return, _ = evaluate_policy(
+        model, Monitor(gym.make("CartPole-v1")), n_eval_episodes=10, deterministic=True
+    )
+    assert mean_return >= 100.0

@@ -184,6 +184,11 @@ class _PrioritizedNStepMixin:
 
     # -- sampling -----------------------------------------------------------------------------
 
+    def _as_tensor(self, array: np.ndarray) -> th.Tensor:
+        # Every array of a batch is already a fresh copy (fancy indexing or arithmetic), so the
+        # tensor can share its memory: one copy per field instead of SB3's two.
+        return self.to_torch(array, copy=False)  # type: ignore[attr-defined]
+
     def _sample_slots(
         self, batch_size: int, beta: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -374,17 +379,17 @@ class PrioritizedReplayBuffer(_PrioritizedNStepMixin, ReplayBuffer):
             flat_indices = batch_inds * self.n_envs + env_indices
         returns, discounts, dones, last = self._n_step_targets(batch_inds, env_indices, env)
         return PrioritizedReplayBufferSamples(
-            observations=self.to_torch(
+            observations=self._as_tensor(
                 self._normalize_obs(self.observations[batch_inds, env_indices], env)
             ),  # type: ignore[arg-type]
-            actions=self.to_torch(self.actions[batch_inds, env_indices]),
-            next_observations=self.to_torch(
+            actions=self._as_tensor(self.actions[batch_inds, env_indices]),
+            next_observations=self._as_tensor(
                 self._normalize_obs(self.next_observations[last, env_indices], env)
             ),  # type: ignore[arg-type]
-            dones=self.to_torch(dones),
-            rewards=self.to_torch(returns),
-            discounts=self.to_torch(discounts),
-            weights=self.to_torch(weights),
+            dones=self._as_tensor(dones),
+            rewards=self._as_tensor(returns),
+            discounts=self._as_tensor(discounts),
+            weights=self._as_tensor(weights),
             indices=flat_indices,
         )
 
@@ -491,12 +496,12 @@ class DictPrioritizedReplayBuffer(_PrioritizedNStepMixin, DictReplayBuffer):
         )
         assert isinstance(obs, dict) and isinstance(next_obs, dict)
         return DictPrioritizedReplayBufferSamples(
-            observations={k: self.to_torch(v) for k, v in obs.items()},
-            actions=self.to_torch(self.actions[batch_inds, env_indices]),
-            next_observations={k: self.to_torch(v) for k, v in next_obs.items()},
-            dones=self.to_torch(dones),
-            rewards=self.to_torch(returns),
-            discounts=self.to_torch(discounts),
-            weights=self.to_torch(weights),
+            observations={k: self._as_tensor(v) for k, v in obs.items()},
+            actions=self._as_tensor(self.actions[batch_inds, env_indices]),
+            next_observations={k: self._as_tensor(v) for k, v in next_obs.items()},
+            dones=self._as_tensor(dones),
+            rewards=self._as_tensor(returns),
+            discounts=self._as_tensor(discounts),
+            weights=self._as_tensor(weights),
             indices=flat_indices,
         )

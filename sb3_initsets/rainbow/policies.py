@@ -317,7 +317,7 @@ class RainbowNetwork(BasePolicy):
         """Expected Q-values from a :meth:`forward` output."""
         if not self.distributional:
             return out
-        return (F.softmax(out, dim=-1) * self.support).sum(dim=-1)
+        return F.softmax(out, dim=-1) @ self.support
 
     def reset_noise(self) -> None:
         """Resample the noise of every :class:`NoisyLinear` in the head (no-op if not noisy).

@@ -84,7 +84,8 @@ def categorical_projection(
     v_min, v_max = float(support[0]), float(support[-1])
     delta_z = (v_max - v_min) / (n_atoms - 1)
     target_z = rewards + (1.0 - dones) * discounts * support.unsqueeze(0)
-    b = ((target_z.clamp(v_min, v_max) - v_min) / delta_z).clamp(0, n_atoms - 1)
+    # clipping Tz to [v_min, v_max] is clipping b to [0, n_atoms - 1]
+    b = ((target_z - v_min) / delta_z).clamp_(0, n_atoms - 1)
     lower = b.floor()
     upper = b.ceil()
     # When b is integral lower == upper and both weights below are 0: give the lower atom all of it
@@ -454,6 +455,8 @@ class RainbowDQN(OffPolicyAlgorithm):
     def _create_aliases(self) -> None:
         self.q_net = self.policy.q_net
         self.q_net_target = self.policy.q_net_target
+        # the tensors the optimizer updates, listed once (clipping walks them every step)
+        self._online_parameters = list(self.q_net.parameters())
 
     # -- training -----------------------------------------------------------------------------
 
@@ -488,6 +491,7 @@ class RainbowDQN(OffPolicyAlgorithm):
             with th.no_grad():
                 target_out = self.q_net_target(data.next_observations)
                 if self.double_q:
+                    # the online net picks the next action, the target net evaluates it
                     next_actions = self.q_net.q_values(data.next_observations).argmax(dim=1)
                 else:
                     next_actions = self.q_net_target.to_q_values(target_out).argmax(dim=1)
@@ -520,7 +524,7 @@ class RainbowDQN(OffPolicyAlgorithm):
             loss.backward()
             if self.max_grad_norm is not None:
                 th.nn.utils.clip_grad_norm_(
-                    self.policy.parameters(), self.max_grad_norm, foreach=self._clip_foreach or None
+                    self._online_parameters, self.max_grad_norm, foreach=self._clip_foreach or None
                 )
             self.policy.optimizer.step()
 
@@ -581,7 +585,7 @@ class RainbowDQN(OffPolicyAlgorithm):
         )
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "q_net", "q_net_target"]
+        return [*super()._excluded_save_params(), "q_net", "q_net_target", "_online_parameters"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []

@@ -448,9 +448,9 @@ CARTPOLE = dict(
 
 
 def test_learns_cartpole() -> None:
-    # Full Rainbow (all six components). Random play scores ~22; after 10k steps the greedy
-    # policy scored 201-207 on seeds 0-1 during development. Threshold: mean return >= 100
-    # over 10 deterministic episodes. ~20 s on one core.
+    # Full Rainbow (all six components). Random play scores ~22. After 10k steps the greedy
+    # policy scored 232, 241, 346, 224, 461 on seeds 0-4 during development; the threshold is a
+    # mean return >= 100 over 10 deterministic episodes. ~17 s on one core.
     model = RainbowDQN("MlpPolicy", "CartPole-v1", seed=0, **CARTPOLE)
     model.learn(10_000)
     mean_return, _ = evaluate_policy(

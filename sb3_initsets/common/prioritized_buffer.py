@@ -39,6 +39,10 @@ __all__ = [
 ]
 
 
+#: new-transition priority writes batched before one tree update (see ``tree``)
+_MAX_PENDING = 1024
+
+
 class PrioritizedReplayBufferSamples(NamedTuple):
     """A sampled batch. ``rewards`` are n-step returns, ``discounts`` the bootstrap factor
     ``gamma ** k`` (``k`` = number of rewards summed), ``dones`` 1 only for a true termination
@@ -146,17 +150,22 @@ class _PrioritizedNStepMixin:
     @property
     def tree(self) -> SumTree | None:
         """The priority sum tree (``None`` when uniform), with every added transition in it."""
+        self._flush_new_priorities()
+        return self._tree
+
+    def _flush_new_priorities(self) -> None:
         if self._pending_positions and self._tree is not None:
             positions = np.asarray(self._pending_positions, dtype=np.int64)
             self._pending_positions.clear()
             slots = (positions[:, None] * self.n_envs + self._slot_offsets[None, :]).reshape(-1)
             self._tree.update(slots, self.max_priority**self.alpha)
-        return self._tree
 
     def _set_new_priorities(self, pos: int) -> None:
         """New transitions get the largest priority seen so far (Schaul et al., Alg. 1)."""
         if self._tree is not None:
             self._pending_positions.append(pos)
+            if len(self._pending_positions) >= _MAX_PENDING:  # bounded even if nobody samples
+                self._flush_new_priorities()
 
     def _reset_priorities(self) -> None:
         self.max_priority = 1.0

@@ -321,6 +321,21 @@ def test_new_transitions_get_the_largest_priority_so_far() -> None:
         buffer.update_priorities(np.array([0]), np.array([np.nan]))
 
 
+def test_new_priorities_are_batched_but_always_visible() -> None:
+    # adds queue their max-priority writes; reading the tree flushes them, and the queue stays
+    # bounded when nothing samples
+    buffer = PrioritizedReplayBuffer(
+        4096, spaces.Box(-1, 1, (1,), np.float32), spaces.Discrete(2), n_envs=2
+    )
+    obs = np.zeros((2, 1), dtype=np.float32)
+    for _ in range(1500):
+        buffer.add(obs, obs, np.array([0, 1]), np.zeros(2), np.zeros(2, dtype=bool), [{}, {}])
+    assert len(buffer._pending_positions) < 1024
+    tree = buffer.tree
+    assert tree is not None and tree.total == pytest.approx(3000.0) and tree.min == 1.0
+    assert buffer._pending_positions == []
+
+
 def test_uniform_buffer_has_unit_weights_and_no_tree() -> None:
     buffer = _small_buffer(prioritized=False)
     assert buffer.tree is None

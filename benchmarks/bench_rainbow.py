@@ -2,7 +2,7 @@
 
 Usage:
     python benchmarks/bench_rainbow.py [--speed-steps 2000] [--repeats 3] [--threads 1]
-        [--steps 6000] [--seeds 0 1 2] [--eval-pairs 200] [--skip-speed] [--skip-efficiency]
+        [--steps 6000] [--seeds 0 1 2] [--eval-pairs 200] [--her] [--skip-speed] [--skip-efficiency]
 
 (a) Speed: ``learn`` wall time of SB3 ``DQN``, ``DQN`` with fused Adam (RainbowDQN's default
     optimizer, to show how much of the gap the optimizer alone closes), ``RainbowDQN`` with every
@@ -15,7 +15,9 @@ Usage:
     one option rollout of at most 50 steps from a start state, reward 1 on reaching the room
     centre) for ``--steps`` env steps per seed; then each policy runs greedily from a fixed
     random set of ``--eval-pairs`` (option, start state) pairs and the success rate is reported
-    as mean and sample std over ``--seeds``.
+    as mean and sample std over ``--seeds``. ``--her`` gives both learners SB3's HerReplayBuffer
+    ("future", 4 relabels); RainbowDQN then runs without n-step returns and prioritized replay,
+    the only combination it accepts with HER (see docs/rainbow.md).
 
 ``--threads 1`` is the default: on a loaded 2-core machine torch's OpenMP pool oversubscribes the
 cores and small-network timings (both sides) become noise.
@@ -32,7 +34,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3 import DQN
+from stable_baselines3 import DQN, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_initsets import RainbowDQN
@@ -112,7 +114,7 @@ def success_rate(model: BaseAlgorithm, pairs: np.ndarray) -> float:
     return successes / len(pairs)
 
 
-def efficiency(steps: int, seeds: list[int], n_pairs: int) -> dict[str, list[float]]:
+def efficiency(steps: int, seeds: list[int], n_pairs: int, her: bool) -> dict[str, list[float]]:
     import gym_options  # noqa: F401 - registers InitSet-*
 
     env = gym.make("InitSet-FourRooms-Symbolic-v0")
@@ -122,19 +124,22 @@ def efficiency(steps: int, seeds: list[int], n_pairs: int) -> dict[str, list[flo
     pairs = np.stack(
         [rng.integers(0, n_options, n_pairs), rng.integers(0, n_starts, n_pairs)], axis=1
     )
+    rainbow_kwargs: dict[str, Any] = dict(EFFICIENCY_COMMON)
+    dqn_kwargs: dict[str, Any] = dict(EFFICIENCY_COMMON)
+    rainbow_name, dqn_name = "RainbowDQN (all components)", "SB3 DQN"
+    if her:  # HER "future", 4 relabels; RainbowDQN then runs without n-step returns and PER
+        relabel = dict(
+            replay_buffer_class=HerReplayBuffer, replay_buffer_kwargs=dict(n_sampled_goal=4)
+        )
+        rainbow_kwargs.update(relabel, n_steps=1, prioritized_replay=False)
+        dqn_kwargs.update(relabel)
+        rainbow_name, dqn_name = "RainbowDQN + HER (no PER/n-step)", "SB3 DQN + HER"
+    env_id = "InitSet-FourRooms-Symbolic-v0"
     makers: dict[str, Callable[[int], BaseAlgorithm]] = {
-        "RainbowDQN (all components)": lambda s: RainbowDQN(
-            "MultiInputPolicy",
-            gym.make("InitSet-FourRooms-Symbolic-v0"),
-            seed=s,
-            **EFFICIENCY_COMMON,
+        rainbow_name: lambda s: RainbowDQN(
+            "MultiInputPolicy", gym.make(env_id), seed=s, **rainbow_kwargs
         ),
-        "SB3 DQN": lambda s: DQN(
-            "MultiInputPolicy",
-            gym.make("InitSet-FourRooms-Symbolic-v0"),
-            seed=s,
-            **EFFICIENCY_COMMON,
-        ),
+        dqn_name: lambda s: DQN("MultiInputPolicy", gym.make(env_id), seed=s, **dqn_kwargs),
     }
     results: dict[str, list[float]] = {name: [] for name in makers}
     for seed in seeds:
@@ -145,7 +150,7 @@ def efficiency(steps: int, seeds: list[int], n_pairs: int) -> dict[str, list[flo
             rate = success_rate(model, pairs)
             results[name].append(rate)
             print(
-                f"  {name:<30} seed {seed}: success {rate:.3f}  ({time.perf_counter() - t:.0f} s)",
+                f"  {name:<34} seed {seed}: success {rate:.3f}  ({time.perf_counter() - t:.0f} s)",
                 flush=True,
             )
     return results
@@ -162,6 +167,7 @@ def main() -> None:
         "--eval-pairs", type=int, default=200, help="(option, start state) pairs evaluated"
     )
     p.add_argument("--threads", type=int, default=1, help="torch.set_num_threads")
+    p.add_argument("--her", action="store_true", help="part (b) with HerReplayBuffer for both")
     p.add_argument("--skip-speed", action="store_true")
     p.add_argument("--skip-efficiency", action="store_true")
     a = p.parse_args()
@@ -181,11 +187,12 @@ def main() -> None:
 
     if not a.skip_efficiency:
         print(
-            f"(b) FourRooms goal-conditioned option policies: {a.steps} steps per seed, seeds {a.seeds}, "
+            f"(b) FourRooms goal-conditioned option policies{' with HER' if a.her else ''}: "
+            f"{a.steps} steps per seed, seeds {a.seeds}, "
             f"success on {a.eval_pairs} fixed (option, start state) pairs, greedy rollouts of <= 50 steps"
         )
-        results = efficiency(a.steps, a.seeds, a.eval_pairs)
-        print(f"{'learner':<30}{'mean':>8}{'std':>8}  per seed")
+        results = efficiency(a.steps, a.seeds, a.eval_pairs, a.her)
+        print(f"{'learner':<34}{'mean':>8}{'std':>8}  per seed")
         for name, rates_ in results.items():
             std = statistics.stdev(rates_) if len(rates_) > 1 else 0.0
             print(

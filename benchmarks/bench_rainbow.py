@@ -196,7 +196,7 @@ def main() -> None:
         for name, rates_ in results.items():
             std = statistics.stdev(rates_) if len(rates_) > 1 else 0.0
             print(
-                f"{name:<30}{np.mean(rates_):>8.3f}{std:>8.3f}  {', '.join(f'{r:.3f}' for r in rates_)}"
+                f"{name:<34}{np.mean(rates_):>8.3f}{std:>8.3f}  {', '.join(f'{r:.3f}' for r in rates_)}"
             )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import doctest
 import pickle
 import re
 
@@ -9,6 +10,8 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
+import sb3_initsets.common.prioritized_buffer
+import sb3_initsets.common.sum_tree
 from sb3_initsets.common.prioritized_buffer import (
     DictPrioritizedReplayBuffer,
     PrioritizedReplayBuffer,
@@ -388,3 +391,11 @@ def test_buffer_errors() -> None:
     buffer = _small_buffer()
     with pytest.raises(ValueError, match=re.escape("beta must be in [0, 1], got 1.5")):
         buffer.sample(4, beta=1.5)
+
+
+@pytest.mark.parametrize(
+    "module", [sb3_initsets.common.sum_tree, sb3_initsets.common.prioritized_buffer]
+)
+def test_docstring_examples_run(module) -> None:
+    result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0

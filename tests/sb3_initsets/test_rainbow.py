@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import doctest
 import re
 from typing import Any
 
@@ -18,6 +19,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.her import HerReplayBuffer
 from torch.nn import functional as F
 
+import sb3_initsets.rainbow.rainbow
 from sb3_initsets import RainbowDQN
 from sb3_initsets.common.prioritized_buffer import (
     DictPrioritizedReplayBuffer,
@@ -428,6 +430,13 @@ def test_bad_input_raises_actionable_errors() -> None:
         from stable_baselines3.common.buffers import ReplayBuffer
 
         RainbowDQN("MlpPolicy", "CartPole-v1", replay_buffer_class=ReplayBuffer)
+
+
+def test_docstring_examples_run() -> None:
+    result = doctest.testmod(
+        sb3_initsets.rainbow.rainbow, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
+    )
+    assert result.attempted > 0 and result.failed == 0
 
 
 # -- it learns ----------------------------------------------------------------------------------

@@ -215,6 +215,8 @@ def test_cli_accuracy_and_compare(tmp_path, capsys) -> None:
 
 
 def test_rainbow_as_option_policy() -> None:
-    cfg = AccuracyConfig(env_id=ENV, method="gvf", seed=0, agent="rainbow", **{**TINY, "episodes": 1})
+    cfg = AccuracyConfig(
+        env_id=ENV, method="gvf", seed=0, agent="rainbow", **{**TINY, "episodes": 1}
+    )
     res = run_accuracy(cfg, None, progress=False)
     assert res.X.shape == (1, 260, 4) and res.X[0].all()

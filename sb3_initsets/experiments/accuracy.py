@@ -342,7 +342,7 @@ def run_accuracy(
         stats: dict[str, float] = {}
         if policy is not None:
             policy.add(chosen)
-            loss = policy.update(cfg.policy_updates)
+            loss = policy.update(cfg.policy_updates, 1.0 - (ep + 1) / cfg.episodes)
             if loss is not None:
                 stats["policy_loss"] = loss
         stats.update(learner.update(policy=greedy, n_updates=cfg.ivf_updates) or {})

@@ -118,7 +118,9 @@ class GoalPolicy:
             obs = {k: tr.observations[k][:-1] for k in self._obs_keys}
             nxt = {k: tr.observations[k][1:] for k in self._obs_keys}
             achieved = tr.observations["achieved_goal"]
-            self._extend(obs, nxt, tr.actions, tr.rewards, tr.dones)
+            cut = np.zeros(T, dtype=bool)
+            cut[-1] = not tr.terminated  # the horizon cut the rollout: a timeout, not a terminal
+            self._extend(obs, nxt, tr.actions, tr.rewards, tr.dones, cut)
             n_added += T
             for _ in range(self.her_k):
                 # goal = achieved goal at a uniformly drawn later step of the same rollout
@@ -127,21 +129,27 @@ class GoalPolicy:
                 reached = np.asarray(self.goal_reached(achieved[1:], goal), dtype=bool)
                 o2 = dict(obs, desired_goal=goal)
                 n2 = dict(nxt, desired_goal=goal)
-                self._extend(o2, n2, tr.actions, reached.astype(np.float32), reached)
+                self._extend(
+                    o2, n2, tr.actions, reached.astype(np.float32), reached, cut & ~reached
+                )
                 n_added += T
         return n_added
 
-    def _extend(self, obs, nxt, actions, rewards, dones) -> None:
+    def _extend(self, obs, nxt, actions, rewards, dones, timeouts) -> None:
+        """Append transitions; ``timeouts`` marks rollout ends cut by the horizon."""
         buf = self.model.replay_buffer
         if type(buf) is not DictReplayBuffer:  # other buffers (PER, n-step) need their own add
+            # every rollout end is an episode end for the buffer, so n-step windows stop there;
+            # a horizon cut is stored SB3's way, done + TimeLimit.truncated (it bootstraps)
+            ends = np.asarray(dones, bool) | np.asarray(timeouts, bool)
             for t in range(len(actions)):
                 buf.add(
                     {k: v[t : t + 1] for k, v in obs.items()},
                     {k: v[t : t + 1] for k, v in nxt.items()},
                     np.asarray(actions[t : t + 1]),
                     np.asarray(rewards[t : t + 1]),
-                    np.asarray(dones[t : t + 1]),
-                    [{}],
+                    ends[t : t + 1],
+                    [{"TimeLimit.truncated": bool(timeouts[t])}],
                 )
             return
         n = len(actions)
@@ -157,10 +165,15 @@ class GoalPolicy:
             buf.full = True
         buf.pos = int((buf.pos + n) % buf.buffer_size)
 
-    def update(self, gradient_steps: int) -> float | None:
-        """Run ``gradient_steps`` minibatch updates once the buffer holds ``learning_starts``."""
+    def update(self, gradient_steps: int, progress_remaining: float = 1.0) -> float | None:
+        """Run ``gradient_steps`` minibatch updates once the buffer holds ``learning_starts``.
+
+        ``progress_remaining`` (1 at the start of the experiment, 0 at its end) drives the
+        algorithm's schedules, e.g. RainbowDQN's importance-sampling beta.
+        """
         if gradient_steps <= 0 or self.model.replay_buffer.size() < self.learning_starts:
             return None
+        self.model._current_progress_remaining = float(progress_remaining)
         for _ in range(gradient_steps):
             self.model.train(gradient_steps=1, batch_size=self.batch_size)
             self.model._on_step()  # target-network schedule

@@ -49,6 +49,7 @@ METHODS = (
     "optimistic-weighted",
     "optimistic-gvf",
     "random",
+    "always",
 )
 
 
@@ -59,7 +60,8 @@ class AccuracyConfig:
     env_id: str = "InitSet-FourRooms-Symbolic-v0"
     """Any registered options env with start states."""
     method: str = "weighted"
-    """One of METHODS: binary, weighted, gvf, their ``optimistic-`` variants, or random."""
+    """One of METHODS: binary, weighted, gvf, their ``optimistic-`` variants, ``random`` (a coin
+    flip) or ``always`` (every option everywhere: no initiation learning)."""
     episodes: int = 30
     """Algorithm 1's n_episodes (each runs |S0| x |O| rollouts)."""
     seed: int = 0
@@ -157,10 +159,19 @@ class RandomGuess:
         return {}
 
 
+class AlwaysInitiate(RandomGuess):
+    """Every option is available everywhere (no initiation learning): all rollouts train the policy."""
+
+    def decide(self, obs, goals, options, keys=None) -> np.ndarray:
+        return np.ones(len(options), dtype=bool)
+
+
 def make_learner(cfg: AccuracyConfig, view: gym.Env) -> InitiationLearnerLike:
     """Build the initiation learner named by ``cfg.method``."""
     if cfg.method == "random":
         return RandomGuess(cfg.seed)
+    if cfg.method == "always":
+        return AlwaysInitiate(cfg.seed)
     from sb3_initsets.learners import InitiationLearner
 
     domain = find_domain(view)

@@ -98,7 +98,9 @@ def test_batched_equals_sequential_rollouts() -> None:
         )
 
 
-@pytest.mark.parametrize("method", ["binary", "weighted", "gvf", "optimistic-weighted", "random"])
+@pytest.mark.parametrize(
+    "method", ["binary", "weighted", "gvf", "optimistic-weighted", "random", "always"]
+)
 def test_tiny_run_of_each_method(method: str, tmp_path) -> None:
     res = run_accuracy(
         AccuracyConfig(env_id=ENV, method=method, seed=0, **TINY), tmp_path, progress=False
@@ -118,6 +120,8 @@ def test_tiny_run_of_each_method(method: str, tmp_path) -> None:
     assert float(last_all["accuracy"]) == pytest.approx((res.X[1] == res.Y[1]).mean())
     if method != "random":
         assert res.X[0].all()  # gestation: every option is available everywhere at first
+    if method == "always":
+        assert res.X.all() and np.allclose(res.accuracy, res.true_size)
 
 
 def test_same_seed_same_csv_and_resume(tmp_path) -> None:

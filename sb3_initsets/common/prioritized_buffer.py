@@ -221,6 +221,56 @@ class _PrioritizedNStepMixin:
         step_inds, env_inds = np.divmod(flat, self.n_envs)
         return step_inds, env_inds, flat, weights
 
+    def add(
+        self,
+        obs: Any,
+        next_obs: Any,
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:  # type: ignore[override]
+        pos = self.pos
+        super().add(obs, next_obs, action, reward, done, infos)  # type: ignore[misc]
+        self._set_new_priorities(pos)
+
+    def reset(self) -> None:
+        super().reset()  # type: ignore[misc]
+        self._reset_priorities()
+
+    def sample(
+        self, batch_size: int, env: VecNormalize | None = None, *, beta: float | None = None
+    ) -> Any:  # type: ignore[override]
+        """Draw ``batch_size`` transitions.
+
+        :param batch_size: number of transitions.
+        :param env: VecNormalize to normalise observations and rewards, if any.
+        :param beta: importance-sampling exponent; ``None`` uses ``self.beta``.
+        :return: the batch, with n-step returns, discounts, weights and indices.
+        """
+        step_inds, env_inds, flat, weights = self._sample_slots(
+            batch_size, self.beta if beta is None else beta
+        )
+        return self._get_samples(  # type: ignore[attr-defined]
+            step_inds, env, env_indices=env_inds, weights=weights, flat_indices=flat
+        )
+
+    def _slot_defaults(
+        self,
+        batch_inds: np.ndarray,
+        env_indices: np.ndarray | None,
+        weights: np.ndarray | None,
+        flat_indices: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Fill what a direct ``_get_samples`` call (SB3's uniform path) leaves out."""
+        if env_indices is None:
+            env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))  # noqa: NPY002  (SB3 seeds the global RNG)
+        if weights is None:
+            weights = np.ones(len(batch_inds), dtype=np.float32)
+        if flat_indices is None:
+            flat_indices = batch_inds * self.n_envs + env_indices
+        return env_indices, weights, flat_indices
+
     def _n_step_targets(
         self, step_inds: np.ndarray, env_inds: np.ndarray, env: VecNormalize | None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -333,44 +383,6 @@ class PrioritizedReplayBuffer(_PrioritizedNStepMixin, ReplayBuffer):
         )
         self._setup_prioritized(n_steps, gamma, prioritized, alpha, beta, eps)
 
-    def add(
-        self,
-        obs: np.ndarray,
-        next_obs: np.ndarray,
-        action: np.ndarray,
-        reward: np.ndarray,
-        done: np.ndarray,
-        infos: list[dict[str, Any]],
-    ) -> None:
-        pos = self.pos
-        super().add(obs, next_obs, action, reward, done, infos)
-        self._set_new_priorities(pos)
-
-    def reset(self) -> None:
-        super().reset()
-        self._reset_priorities()
-
-    def sample(  # type: ignore[override]
-        self,
-        batch_size: int,
-        env: VecNormalize | None = None,
-        *,
-        beta: float | None = None,
-    ) -> PrioritizedReplayBufferSamples:
-        """Draw ``batch_size`` transitions.
-
-        :param batch_size: number of transitions.
-        :param env: VecNormalize to normalise observations and rewards, if any.
-        :param beta: importance-sampling exponent; ``None`` uses ``self.beta``.
-        :return: the batch, with n-step returns, discounts, weights and indices.
-        """
-        step_inds, env_inds, flat, weights = self._sample_slots(
-            batch_size, self.beta if beta is None else beta
-        )
-        return self._get_samples(
-            step_inds, env, env_indices=env_inds, weights=weights, flat_indices=flat
-        )
-
     def _get_samples(  # type: ignore[override]
         self,
         batch_inds: np.ndarray,
@@ -380,12 +392,9 @@ class PrioritizedReplayBuffer(_PrioritizedNStepMixin, ReplayBuffer):
         weights: np.ndarray | None = None,
         flat_indices: np.ndarray | None = None,
     ) -> PrioritizedReplayBufferSamples:
-        if env_indices is None:
-            env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))  # noqa: NPY002  (SB3 seeds the global RNG)
-        if weights is None:
-            weights = np.ones(len(batch_inds), dtype=np.float32)
-        if flat_indices is None:
-            flat_indices = batch_inds * self.n_envs + env_indices
+        env_indices, weights, flat_indices = self._slot_defaults(
+            batch_inds, env_indices, weights, flat_indices
+        )
         returns, discounts, dones, last = self._n_step_targets(batch_inds, env_indices, env)
         return PrioritizedReplayBufferSamples(
             observations=self._as_tensor(
@@ -449,38 +458,6 @@ class DictPrioritizedReplayBuffer(_PrioritizedNStepMixin, DictReplayBuffer):
         )
         self._setup_prioritized(n_steps, gamma, prioritized, alpha, beta, eps)
 
-    def add(  # type: ignore[override]
-        self,
-        obs: dict[str, np.ndarray],
-        next_obs: dict[str, np.ndarray],
-        action: np.ndarray,
-        reward: np.ndarray,
-        done: np.ndarray,
-        infos: list[dict[str, Any]],
-    ) -> None:
-        pos = self.pos
-        super().add(obs, next_obs, action, reward, done, infos)
-        self._set_new_priorities(pos)
-
-    def reset(self) -> None:
-        super().reset()
-        self._reset_priorities()
-
-    def sample(  # type: ignore[override]
-        self,
-        batch_size: int,
-        env: VecNormalize | None = None,
-        *,
-        beta: float | None = None,
-    ) -> DictPrioritizedReplayBufferSamples:
-        """Draw ``batch_size`` transitions; see :meth:`PrioritizedReplayBuffer.sample`."""
-        step_inds, env_inds, flat, weights = self._sample_slots(
-            batch_size, self.beta if beta is None else beta
-        )
-        return self._get_samples(
-            step_inds, env, env_indices=env_inds, weights=weights, flat_indices=flat
-        )
-
     def _get_samples(  # type: ignore[override]
         self,
         batch_inds: np.ndarray,
@@ -490,12 +467,9 @@ class DictPrioritizedReplayBuffer(_PrioritizedNStepMixin, DictReplayBuffer):
         weights: np.ndarray | None = None,
         flat_indices: np.ndarray | None = None,
     ) -> DictPrioritizedReplayBufferSamples:
-        if env_indices is None:
-            env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))  # noqa: NPY002  (SB3 seeds the global RNG)
-        if weights is None:
-            weights = np.ones(len(batch_inds), dtype=np.float32)
-        if flat_indices is None:
-            flat_indices = batch_inds * self.n_envs + env_indices
+        env_indices, weights, flat_indices = self._slot_defaults(
+            batch_inds, env_indices, weights, flat_indices
+        )
         returns, discounts, dones, last = self._n_step_targets(batch_inds, env_indices, env)
         obs = self._normalize_obs(
             {k: v[batch_inds, env_indices] for k, v in self.observations.items()}, env

@@ -20,15 +20,6 @@ from sb3_initsets.buffers import (
 )
 from sb3_initsets.learners.toy_envs import make_point_mass
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 SPACE = spaces.Dict(
     {
         "observation": spaces.Box(0, 100, (1,), np.float32),

@@ -8,7 +8,6 @@ import re
 import gymnasium as gym
 import numpy as np
 import pytest
-import torch
 from gymnasium import spaces
 from sb3_contrib import QRDQN
 from stable_baselines3 import DQN, SAC, TD3
@@ -18,15 +17,6 @@ import gym_options  # noqa: F401 - registers InitSet-*
 from sb3_initsets.callbacks import InitiationClassifierCallback, IVFCallback
 from sb3_initsets.learners.ivf import IVF
 from sb3_initsets.learners.toy_envs import make_point_mass
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
 
 SMALL = {"net_arch": [32]}
 

@@ -17,15 +17,6 @@ from sb3_initsets.learners.classifiers import (
     weighted_bce,
 )
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 BOX = spaces.Box(-1, 1, (1,), np.float32)
 
 

@@ -6,19 +6,10 @@ import re
 
 import numpy as np
 import pytest
-import torch
 from gymnasium import spaces
 
 from sb3_initsets.learners.decision import InitiationDecision
 from sb3_initsets.learners.learner import METHODS, InitiationLearner
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 def test_gestation_makes_an_option_available_everywhere():

@@ -15,6 +15,25 @@ from pathlib import Path
 
 DEFAULT_ENV = "InitSet-FourRooms-Symbolic-v0"
 
+# Image domains: replays sized for a 24 GB machine, a checkpoint every 5 episodes (checkpoints
+# hold the replays). Montezuma's (4, 84, 84) frames are 28 kB each.
+_POLICY = {"learning_rate": 5e-4, "batch_size": 128, "tau": 0.01, "target_update_interval": 1}
+IMAGE_PRESETS: dict[str, dict] = {
+    "InitSet-FourRooms-v0": {
+        "policy_kwargs": {**_POLICY, "buffer_size": 100_000},
+        "checkpoint_every": 5,
+    },
+    "InitSet-MontezumaRevenge-v0": {
+        "policy_kwargs": {**_POLICY, "buffer_size": 30_000},
+        "learner_kwargs": {
+            "ivf_kwargs": {"buffer_size": 30_000},
+            "classifier_kwargs": {"max_examples": 5_000},
+        },
+        "checkpoint_every": 5,
+        "n_envs": 64,
+    },
+}
+
 
 def _demo(args: argparse.Namespace) -> int:
     from sb3_initsets.experiments.controllers import four_rooms_controller_success
@@ -31,16 +50,19 @@ def _demo(args: argparse.Namespace) -> int:
 def _config(args: argparse.Namespace, method: str, seed: int):
     from sb3_initsets.experiments.accuracy import AccuracyConfig
 
-    kw = {}
+    kw: dict = dict(IMAGE_PRESETS.get(args.env, {}))
     if args.policy_updates is not None:
         kw["policy_updates"] = args.policy_updates
+    if args.horizon is not None:
+        kw["env_kwargs"] = {"horizon": args.horizon}
+    if args.n_envs is not None:
+        kw["n_envs"] = args.n_envs
     return AccuracyConfig(
         env_id=args.env,
         method=method,
         episodes=args.episodes,
         seed=seed,
         agent=args.agent,
-        n_envs=args.n_envs,
         **kw,
     )
 
@@ -97,9 +119,17 @@ def _add_run_args(p: argparse.ArgumentParser, *, episodes: int) -> None:
     p.add_argument(
         "--agent", choices=["dqn", "rainbow"], default="dqn", help="option policy learner"
     )
-    p.add_argument("--n-envs", type=int, default=256, help="rollouts stepped in lockstep (0 = all)")
+    p.add_argument(
+        "--n-envs",
+        type=int,
+        default=None,
+        help="rollouts stepped in lockstep (default 256; 0 = all)",
+    )
     p.add_argument(
         "--policy-updates", type=int, default=None, help="policy minibatch updates per episode"
+    )
+    p.add_argument(
+        "--horizon", type=int, default=None, help="option horizon H (env's default if unset)"
     )
     p.add_argument(
         "--no-resume", action="store_true", help="start over even if --out holds a checkpoint"

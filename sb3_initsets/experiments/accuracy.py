@@ -94,6 +94,9 @@ class AccuracyConfig:
     faster and steadier on FourRooms (measured, see docs/results.md)."""
     gestation: int | None = None
     """Rollouts of an option before its learned initiation set is used (None: learner default)."""
+    checkpoint_every: int = 1
+    """Write a resumable checkpoint every this many episodes (0: never). Checkpoints hold the
+    replays, which are large for image observations."""
     learner_kwargs: dict[str, Any] = field(default_factory=dict)
     """Extra keyword arguments for the initiation learner."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -358,7 +361,10 @@ def run_accuracy(
                 stats["policy_loss"] = loss
         stats.update(learner.update(policy=greedy, n_updates=cfg.ivf_updates) or {})
         if out is not None:
-            _checkpoint(out, ep, X, Y, learner, policy)
+            if cfg.checkpoint_every and (
+                (ep + 1) % cfg.checkpoint_every == 0 or ep + 1 == cfg.episodes
+            ):
+                _checkpoint(out, ep, X, Y, learner, policy)
             _write_metrics(out, AccuracyResult(cfg, domain.option_names, X[: ep + 1], Y[: ep + 1]))
         if hasattr(bar, "set_postfix"):
             bar.set_postfix(acc=f"{(x == y).mean():.3f}", size=f"{y.mean():.3f}")

@@ -200,6 +200,8 @@ def test_cli_accuracy_and_compare(tmp_path, capsys) -> None:
                     str(seed),
                     "--policy-updates",
                     "0",
+                    "--horizon",
+                    "10",
                     "--out",
                     str(tmp_path / f"r{seed}"),
                 ]
@@ -224,3 +226,17 @@ def test_rainbow_as_option_policy() -> None:
     )
     res = run_accuracy(cfg, None, progress=False)
     assert res.X.shape == (1, 260, 4) and res.X[0].all()
+
+
+def test_cli_presets_for_image_domains() -> None:
+    from sb3_initsets.cli import _config, build_parser
+
+    args = build_parser().parse_args(
+        ["accuracy", "--env", "InitSet-MontezumaRevenge-v0", "--out", "x", "--horizon", "7"]
+    )
+    cfg = _config(args, "weighted", 0)
+    assert cfg.policy_kwargs["buffer_size"] == 30_000 and cfg.checkpoint_every == 5
+    assert cfg.n_envs == 64 and cfg.env_kwargs == {"horizon": 7}
+    args = build_parser().parse_args(["accuracy", "--out", "x", "--n-envs", "16"])
+    cfg = _config(args, "gvf", 0)
+    assert cfg.n_envs == 16 and cfg.checkpoint_every == 1 and "buffer_size" not in cfg.policy_kwargs

@@ -81,6 +81,20 @@ class _OptionFields:
         self.options = np.zeros((self.buffer_size, self.n_envs), dtype=np.int64)
         self.cumulants = np.zeros((self.buffer_size, self.n_envs), dtype=np.float32)
 
+    def add(  # type: ignore[override]
+        self,
+        obs: dict[str, np.ndarray],
+        next_obs: dict[str, np.ndarray],
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        self._store_option_fields(infos)
+        super().add(  # type: ignore[misc]
+            obs, next_obs, action, reward, done, infos
+        )
+
     def _store_option_fields(self, infos: list[dict[str, Any]]) -> None:
         o, c = _infos_to_arrays(infos, type(self).__name__)
         if self.n_options is not None and (o.min() < 0 or o.max() >= self.n_options):
@@ -99,18 +113,6 @@ class OptionReplayBuffer(_OptionFields, DictReplayBuffer):
     def __init__(self, *args: Any, n_options: int | None = None, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._init_option_fields(n_options)
-
-    def add(  # type: ignore[override]
-        self,
-        obs: dict[str, np.ndarray],
-        next_obs: dict[str, np.ndarray],
-        action: np.ndarray,
-        reward: np.ndarray,
-        done: np.ndarray,
-        infos: list[dict[str, Any]],
-    ) -> None:
-        self._store_option_fields(infos)
-        super().add(obs, next_obs, action, reward, done, infos)
 
     def _get_samples(  # type: ignore[override]
         self, batch_inds: np.ndarray, env: VecNormalize | None = None
@@ -152,18 +154,6 @@ class OptionHerReplayBuffer(_OptionFields, HerReplayBuffer):
         super().__init__(*args, **kwargs)
         self._init_option_fields(n_options)
         self._parts: list[tuple[np.ndarray, np.ndarray]] = []
-
-    def add(  # type: ignore[override]
-        self,
-        obs: dict[str, np.ndarray],
-        next_obs: dict[str, np.ndarray],
-        action: np.ndarray,
-        reward: np.ndarray,
-        done: np.ndarray,
-        infos: list[dict[str, Any]],
-    ) -> None:
-        self._store_option_fields(infos)
-        super().add(obs, next_obs, action, reward, done, infos)
 
     def _get_real_samples(self, batch_indices, env_indices, env=None):  # type: ignore[override]
         data = super()._get_real_samples(batch_indices, env_indices, env)

@@ -48,3 +48,16 @@ def test_missing_extra_names_the_pip_command(monkeypatch) -> None:
 def test_docstring_examples_run(module) -> None:
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_readme_python_examples_run() -> None:
+    """The README's Python snippets, run in order as a user would paste them."""
+    from pathlib import Path
+
+    src = (Path(__file__).parents[2] / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", src, re.S)
+    assert len(blocks) >= 2
+    ns: dict = {}
+    for block in blocks:
+        exec(block, ns)  # noqa: S102
+    assert ns["values"].shape == (1,) and 0.0 <= float(ns["values"][0]) <= 1.0

@@ -1,0 +1,48 @@
+"""Algorithm 1 from Python: compare initiation learners on FourRooms and plot the result.
+
+python examples/accuracy_experiment.py --episodes 10
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sb3_initsets.experiments.accuracy import AccuracyConfig, run_accuracy
+from sb3_initsets.experiments.plots import compare_runs
+
+
+@dataclass
+class Config:
+    methods: list[str] = field(default_factory=lambda: ["binary", "weighted", "gvf"])
+    """Initiation learners to compare (see sb3_initsets.experiments.accuracy.METHODS)."""
+    episodes: int = 10
+    """Algorithm-1 episodes; each executes every option from every start state."""
+    seed: int = 0
+    out: str = "runs/example"
+    """Where each run and the comparison plots go."""
+    overrides: dict = field(default_factory=dict)
+    """Extra AccuracyConfig fields (e.g. a shorter horizon through env_kwargs)."""
+
+
+def main(cfg: Config) -> str:
+    dirs = []
+    for method in cfg.methods:
+        d = Path(cfg.out) / method
+        res = run_accuracy(
+            AccuracyConfig(method=method, episodes=cfg.episodes, seed=cfg.seed, **cfg.overrides), d
+        )
+        print(f"\n{method}\n{res.table()}")
+        dirs.append(d)
+    table = compare_runs(dirs, Path(cfg.out) / "compare")
+    print("\n" + table)
+    return table
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--episodes", type=int, default=Config.episodes)
+    p.add_argument("--out", default=Config.out)
+    a = p.parse_args()
+    main(Config(episodes=a.episodes, out=a.out))

@@ -72,6 +72,7 @@ def main(cfg: Config) -> list[bool]:
     outcomes = []
     for i in range(len(env.start_states)):
         obs, info = view.reset(options={"option": 0, "start_state": i})
+        start = float(obs["achieved_goal"][0])
         done = False
         while not done:
             obs, r, term, trunc, info = view.step(int(rng.integers(3)))

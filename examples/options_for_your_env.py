@@ -78,9 +78,7 @@ def main(cfg: Config) -> list[bool]:
             obs, r, term, trunc, info = view.step(int(rng.integers(3)))
             done = term or trunc
         outcomes.append(bool(info["is_success"]))
-        print(
-            f"start x={obs['achieved_goal'][0]:+.2f}... random policy success: {info['is_success']}"
-        )
+        print(f"start x={start:+.2f}: random policy reaches the flag: {info['is_success']}")
 
     # the options-MDP view: one action = run the option's policy (here: push with the velocity)
     mdp = OptionsMDP(env, lambda o: 2 if o["observation"][1] >= 0 else 0, max_decisions=3)

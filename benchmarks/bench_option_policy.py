@@ -18,15 +18,9 @@ import time
 import numpy as np
 
 from sb3_initsets.experiments.accuracy import AccuracyConfig, run_accuracy
+from sb3_initsets.rainbow import PLAIN_DQN
 
-_OFF = dict(
-    prioritized_replay=False,
-    n_steps=1,
-    double_q=False,
-    dueling=False,
-    distributional=False,
-    noisy=False,
-)
+_OFF = dict(PLAIN_DQN)
 ABLATION = {
     "all components off (= DQN)": _OFF,
     "dueling + double-Q": {**_OFF, "dueling": True, "double_q": True},

@@ -38,15 +38,9 @@ from stable_baselines3 import DQN, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_initsets import RainbowDQN
+from sb3_initsets.rainbow import PLAIN_DQN
 
-PLAIN = dict(
-    prioritized_replay=False,
-    n_steps=1,
-    double_q=False,
-    dueling=False,
-    distributional=False,
-    noisy=False,
-)
+PLAIN = dict(PLAIN_DQN)
 # Shared by every model of part (a)
 SPEED_COMMON: dict[str, Any] = dict(
     learning_starts=100,

@@ -1,7 +1,7 @@
 """Rainbow DQN for Stable-Baselines3 (prioritized n-step replay, double-Q, dueling, C51, noisy nets).
 
 Exports :class:`RainbowDQN`, its policies (``MlpPolicy``, ``CnnPolicy``, ``MultiInputPolicy``)
-and :func:`categorical_projection`.
+and :func:`categorical_projection`; ``PLAIN_DQN`` holds the switches that make it plain DQN.
 """
 
 from sb3_initsets.rainbow.policies import (
@@ -12,13 +12,14 @@ from sb3_initsets.rainbow.policies import (
     RainbowNetwork,
     RainbowPolicy,
 )
-from sb3_initsets.rainbow.rainbow import RainbowDQN, categorical_projection
+from sb3_initsets.rainbow.rainbow import PLAIN_DQN, RainbowDQN, categorical_projection
 
 __all__ = [
     "CnnPolicy",
     "MlpPolicy",
     "MultiInputPolicy",
     "NoisyLinear",
+    "PLAIN_DQN",
     "RainbowDQN",
     "RainbowNetwork",
     "RainbowPolicy",

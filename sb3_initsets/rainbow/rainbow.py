@@ -43,7 +43,17 @@ from sb3_initsets.rainbow.policies import (
     RainbowPolicy,
 )
 
-__all__ = ["RainbowDQN", "categorical_projection"]
+__all__ = ["RainbowDQN", "categorical_projection", "PLAIN_DQN"]
+
+#: The component switches that make RainbowDQN plain DQN (``RainbowDQN(..., **PLAIN_DQN)``).
+PLAIN_DQN: dict[str, Any] = dict(
+    prioritized_replay=False,
+    n_steps=1,
+    double_q=False,
+    dueling=False,
+    distributional=False,
+    noisy=False,
+)
 
 SelfRainbowDQN = TypeVar("SelfRainbowDQN", bound="RainbowDQN")
 

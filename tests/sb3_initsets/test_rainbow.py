@@ -25,7 +25,7 @@ from sb3_initsets.common.prioritized_buffer import (
     DictPrioritizedReplayBuffer,
     PrioritizedReplayBuffer,
 )
-from sb3_initsets.rainbow import NoisyLinear, RainbowPolicy, categorical_projection
+from sb3_initsets.rainbow import PLAIN_DQN, NoisyLinear, RainbowPolicy, categorical_projection
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -49,14 +49,7 @@ COMPONENTS = ("prioritized_replay", "n_steps", "double_q", "dueling", "distribut
 ALL_ON = dict(
     prioritized_replay=True, n_steps=3, double_q=True, dueling=True, distributional=True, noisy=True
 )
-ALL_OFF = dict(
-    prioritized_replay=False,
-    n_steps=1,
-    double_q=False,
-    dueling=False,
-    distributional=False,
-    noisy=False,
-)
+ALL_OFF = dict(PLAIN_DQN)
 
 
 def _toggle(base: dict[str, Any], name: str) -> dict[str, Any]:

@@ -163,6 +163,17 @@ class OptionsDomain:
             return self.start_states[i], i
         return None, -1
 
+    def _reset_to_start_state(self, options: dict[str, Any] | None) -> int:
+        """Restore the start state ``options`` name (or a uniform draw from S0); return its index.
+
+        For domains whose every reset is a restore (S0 non-empty); call after seeding.
+        """
+        snap, idx = self._parse_reset_options(options, self.np_random)  # type: ignore[attr-defined]
+        if snap is None:
+            raise ValueError(f"{type(self).__name__} has no start states S0 to reset to")
+        self._restore(snap.state)
+        return idx
+
 
 def find_domain(env: gym.Env) -> OptionsDomain:
     """Find the options domain inside a wrapper stack (the env itself or a wrapper below)."""

@@ -188,8 +188,7 @@ class FourRoomsEnv(gym.Env, OptionsDomain):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=seed)
-        snap, idx = self._parse_reset_options(options, self.np_random)
-        self._restore(snap.state)
+        idx = self._reset_to_start_state(options)
         return self._observe(), {"start_state": idx}
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:

@@ -135,8 +135,7 @@ class SlipperyChainEnv(gym.Env, OptionsDomain):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        snap, idx = self._parse_reset_options(options, self.np_random)
-        self._restore(snap.state)
+        idx = self._reset_to_start_state(options)
         return self._obs(), {"start_state": idx}
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -249,8 +248,7 @@ class PointMassEnv(gym.Env, OptionsDomain):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        snap, idx = self._parse_reset_options(options, self.np_random)
-        self._restore(snap.state)
+        idx = self._reset_to_start_state(options)
         return self.pos.copy(), {"start_state": idx}
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:

@@ -380,8 +380,7 @@ class ManipulationDomain(gym.Env, OptionsDomain):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        snap, idx = self._parse_reset_options(options, self.np_random)
-        self._restore(snap.state)
+        idx = self._reset_to_start_state(options)
         self._best = self._start_joint = self.joint_pos
         self._t = 0
         return self._observe(), {"start_state": idx, "joint_pos": self.joint_pos}

@@ -17,14 +17,13 @@ DEFAULT_ENV = "InitSet-FourRooms-Symbolic-v0"
 
 # Image domains: replays sized for a 24 GB machine, a checkpoint every 5 episodes (checkpoints
 # hold the replays). Montezuma's (4, 84, 84) frames are 28 kB each.
-_POLICY = {"learning_rate": 5e-4, "batch_size": 128, "tau": 0.01, "target_update_interval": 1}
 IMAGE_PRESETS: dict[str, dict] = {
     "InitSet-FourRooms-v0": {
-        "policy_kwargs": {**_POLICY, "buffer_size": 100_000},
+        "policy_kwargs": {"buffer_size": 100_000},
         "checkpoint_every": 5,
     },
     "InitSet-MontezumaRevenge-v0": {
-        "policy_kwargs": {**_POLICY, "buffer_size": 30_000},
+        "policy_kwargs": {"buffer_size": 30_000},
         "learner_kwargs": {
             "ivf_kwargs": {"buffer_size": 30_000},
             "classifier_kwargs": {"max_examples": 5_000},
@@ -48,30 +47,31 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _config(args: argparse.Namespace, method: str, seed: int):
-    from sb3_initsets.experiments.accuracy import AccuracyConfig
+    from sb3_initsets.experiments.accuracy import PRESETS, AccuracyConfig
 
-    kw: dict = dict(IMAGE_PRESETS.get(args.env, {}))
-    if args.policy_updates is not None:
-        kw["policy_updates"] = args.policy_updates
+    kw: dict = dict(PRESETS[args.preset]) if args.preset else {}
+    if args.env is not None:
+        kw["env_id"] = args.env
+    kw.setdefault("env_id", DEFAULT_ENV)
+    for k, v in IMAGE_PRESETS.get(kw["env_id"], {}).items():
+        kw.setdefault(k, v)
+    if args.episodes is not None:
+        kw["episodes"] = args.episodes
     if args.horizon is not None:
-        kw["env_kwargs"] = {"horizon": args.horizon}
+        kw["env_kwargs"] = {**kw.get("env_kwargs", {}), "horizon": args.horizon}
     if args.n_envs is not None:
         kw["n_envs"] = args.n_envs
-    return AccuracyConfig(
-        env_id=args.env,
-        method=method,
-        episodes=args.episodes,
-        seed=seed,
-        agent=args.agent,
-        **kw,
-    )
+    if args.agent is not None:
+        kw["agent"] = args.agent
+    return AccuracyConfig(method=method, seed=seed, **kw)
 
 
 def _accuracy(args: argparse.Namespace) -> int:
     from sb3_initsets.experiments.accuracy import run_accuracy
 
-    res = run_accuracy(_config(args, args.method, args.seed), args.out, resume=not args.no_resume)
-    print(f"\n{args.env}, method {args.method}, seed {args.seed}, episode {len(res.X) - 1}:")
+    cfg = _config(args, args.method, args.seed)
+    res = run_accuracy(cfg, args.out, resume=not args.no_resume)
+    print(f"\n{cfg.env_id}, method {args.method}, seed {args.seed}, episode {len(res.X) - 1}:")
     print(res.table())
     print(f"results in {args.out}")
     return 0
@@ -105,28 +105,36 @@ def _main(args: argparse.Namespace) -> int:
             d = out / f"{method}-seed{seed}"
             run_accuracy(_config(args, method, seed), d, resume=not args.no_resume)
             dirs.append(d)
+    cfg = _config(args, args.methods[0], args.seeds[0])
     print(
-        f"\n{args.env}: final episode ({args.episodes} episodes), mean ± 95% CI over {len(args.seeds)} seed(s)"
+        f"\n{cfg.env_id} (preset {args.preset}): final episode ({cfg.episodes} episodes), "
+        f"mean ± 95% CI over {len(args.seeds)} seed(s)"
     )
     print(compare_runs(dirs, out / "compare"))
     print(f"per-run results in {out}/<method>-seed<k>/, comparison plots in {out}/compare/")
+    print("The full results (7 methods x 5 seeds, the cpu preset) are in docs/results.md.")
     return 0
 
 
-def _add_run_args(p: argparse.ArgumentParser, *, episodes: int) -> None:
-    p.add_argument("--env", default=DEFAULT_ENV, help="registered options env with start states")
-    p.add_argument("--episodes", type=int, default=episodes)
+def _add_run_args(p: argparse.ArgumentParser, *, preset: str) -> None:
+    from sb3_initsets.experiments.accuracy import PRESETS
+
     p.add_argument(
-        "--agent", choices=["dqn", "rainbow"], default="dqn", help="option policy learner"
+        "--preset",
+        choices=list(PRESETS),
+        default=preset,
+        help="named protocol preset (paper: the authors' 84x84 setting; cpu: symbolic, sized for 2 cores)",
+    )
+    p.add_argument("--env", default=None, help="registered options env with start states")
+    p.add_argument("--episodes", type=int, default=None, help="sweeps (the preset's if unset)")
+    p.add_argument(
+        "--agent", choices=["rainbow", "dqn"], default=None, help="option policy (default rainbow)"
     )
     p.add_argument(
         "--n-envs",
         type=int,
         default=None,
         help="rollouts stepped in lockstep (default 256; 0 = all)",
-    )
-    p.add_argument(
-        "--policy-updates", type=int, default=None, help="policy minibatch updates per episode"
     )
     p.add_argument(
         "--horizon", type=int, default=None, help="option horizon H (env's default if unset)"
@@ -145,7 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     acc = sub.add_parser(
         "accuracy", help="Algorithm 1: initiation accuracy and true size of one method"
     )
-    _add_run_args(acc, episodes=30)
+    _add_run_args(acc, preset="cpu")
     acc.add_argument("--method", choices=METHODS, default="weighted")
     acc.add_argument("--seed", type=int, default=0)
     acc.add_argument(
@@ -159,16 +167,19 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.set_defaults(func=_compare)
 
     main = sub.add_parser("main", help="the README's main job: compare methods on FourRooms")
-    _add_run_args(main, episodes=20)
+    _add_run_args(main, preset="quick")
     main.add_argument(
         "--methods", nargs="+", choices=METHODS, default=["binary", "weighted", "gvf"]
     )
     main.add_argument("--seeds", nargs="+", type=int, default=[0])
     main.add_argument("--out", default="runs/main")
-    main.add_argument(
+    domain = main.add_mutually_exclusive_group()
+    domain.add_argument(
         "--image", action="store_true", help="84x84 image observations (InitSet-FourRooms-v0)"
     )
-    main.add_argument("--montezuma", action="store_true", help="run on InitSet-MontezumaRevenge-v0")
+    domain.add_argument(
+        "--montezuma", action="store_true", help="run on InitSet-MontezumaRevenge-v0"
+    )
     main.set_defaults(func=_main)
 
     demo = sub.add_parser(

@@ -169,6 +169,19 @@ class FourRoomsEnv(gym.Env, OptionsDomain):
         gx, gy = goal.tolist()
         return abs(x - gx * (SIZE - 1)) < 0.5 and abs(y - gy * (SIZE - 1)) < 0.5
 
+    def goal_image(self, goals: np.ndarray) -> np.ndarray:
+        """Goals as an image channel: ``[N, 84, 84, 1]`` uint8, 255 on the goal cell's pixels.
+
+        The paper's FourRooms agent sees its goal this way (stacked onto the grayscale frame);
+        the layout matches :meth:`_observe`'s subsampling of the full grid.
+        """
+        g = np.rint(np.asarray(goals, np.float32).reshape(-1, 2) * (SIZE - 1)).astype(np.intp)
+        cell = self._rows // TILE  # grid cell under each image row (and column)
+        on_y = cell[None, :] == g[:, 1:2]
+        on_x = cell[None, :] == g[:, 0:1]
+        img = (on_y[:, :, None] & on_x[:, None, :]).astype(np.uint8) * 255
+        return img[..., None]
+
     def state_key(self) -> tuple[int, int, int]:
         x, y = self.agent_pos
         return int(x), int(y), int(self.agent_dir)

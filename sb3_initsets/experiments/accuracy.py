@@ -53,62 +53,113 @@ METHODS = (
 )
 
 
+#: Bumped whenever the procedure changes what a run computes; checkpoints of another version
+#: are refused on resume.
+PROTOCOL_VERSION = 2
+
+#: Named presets: keyword overrides of :class:`AccuracyConfig` (``--preset`` on the CLI).
+#: ``paper`` is the authors' setting (the 84x84 domain, 7 actions, 1,001 sweeps); ``cpu`` the
+#: same procedure on the symbolic domain sized for a 2-core machine; ``quick`` the README's
+#: main job (``make run``).
+PRESETS: dict[str, dict[str, Any]] = {
+    "paper": dict(
+        env_id="InitSet-FourRooms-v0",
+        episodes=1001,
+        env_kwargs={"full_action_space": True},
+        goal_as_image=True,
+        policy_kwargs={"buffer_size": 100_000},
+        checkpoint_every=5,
+    ),
+    "cpu": dict(env_id="InitSet-FourRooms-Symbolic-v0", episodes=10, start_state_stride=2),
+    "quick": dict(env_id="InitSet-FourRooms-Symbolic-v0", episodes=4, start_state_stride=2),
+}
+
+
 @dataclass
 class AccuracyConfig:
-    """Settings of one accuracy run (saved as ``config.json`` beside the results)."""
+    """Settings of one accuracy run (saved as ``config.json`` beside the results).
+
+    The defaults are the authors' procedure (``../shared/reference/algorithm1-reference.md``):
+    a RainbowDQN option policy trained online inside each sweep, HER's "final" relabel into both
+    the policy's and the IVF's replay, a prioritized IVF, gestation until 10 successes.
+    """
 
     env_id: str = "InitSet-FourRooms-Symbolic-v0"
-    """Any registered options env with start states."""
+    """Any registered options env with start states and a Discrete action space."""
     method: str = "weighted"
     """One of METHODS: binary, weighted, gvf, their ``optimistic-`` variants, ``random`` (a coin
     flip) or ``always`` (every option everywhere: no initiation learning)."""
-    episodes: int = 30
-    """Algorithm 1's n_episodes (each runs |S0| x |O| rollouts)."""
+    episodes: int = 12
+    """Algorithm 1's n_episodes (sweeps; each runs every (s0, option) pair once)."""
     seed: int = 0
-    agent: str = "dqn"
-    """The goal-conditioned option policy: SB3 ``dqn`` or ``rainbow`` (RainbowDQN)."""
+    agent: str = "rainbow"
+    """The goal-conditioned option policy: ``rainbow`` (RainbowDQN, the paper's) or ``dqn``."""
     n_envs: int = 256
-    """Rollouts stepped in lockstep (pairs beyond it run in successive chunks); 0 = all at once."""
+    """Rollouts stepped in lockstep (a chunk); decisions and policy updates happen per chunk."""
     torch_threads: int = 1
     """torch intra-op threads; 1 is fastest for these small nets on a shared 2-core machine."""
     epsilon_start: float = 1.0
     epsilon_end: float = 0.05
     epsilon_decay_episodes: int = 10
-    """Linear epsilon-greedy schedule of the option policy over episodes."""
-    policy_updates: int = 1000
-    """Policy minibatch updates after each episode (Algorithm 1's Rainbow update)."""
-    ivf_updates: int = 400
-    """IVF TD(0) minibatch updates after each episode (Algorithm 1's IVF update)."""
-    her_k: int = 4
-    """HER 'future' relabels per transition added to the policy's replay."""
-    policy_kwargs: dict[str, Any] = field(
-        default_factory=lambda: {
-            "learning_rate": 5e-4,
-            "batch_size": 128,
-            "tau": 0.01,
-            "target_update_interval": 1,
-        }
-    )
-    """Keyword arguments for :class:`GoalPolicy`. Table 3's lr 1e-4 assumes an update per env
-    step; with ``policy_updates`` per sweep, 5e-4, batch 128 and a soft target (tau 0.01) learn
-    faster and steadier on FourRooms (measured, see docs/results.md)."""
-    gestation: int | None = None
-    """Rollouts of an option before its learned initiation set is used (None: learner default)."""
+    """DQN only: linear epsilon-greedy schedule over sweeps (RainbowDQN explores by its noise)."""
+    policy_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Overrides of :class:`GoalPolicy` (defaults: Table 3 -- lr 1e-4, Adam eps 1.5e-4, batch 32,
+    one update per 4 appended transitions after 1,024, target copy every 32,000, 3-step, PER
+    0.5 / 0.4->1, C51 51 atoms on [-10, 10], no clipping, noisy nets, HER "final")."""
+    ivf_updates_min: int = 500
+    ivf_updates_max: int = 5000
+    ivf_update_every: int = 4
+    """IVF updates per sweep: ``min(max(initiated transitions, min), max) // every``."""
+    ivf_learning_starts: int = 1024
+    """The IVF trains once its replay holds more than this many transitions."""
+    goal_as_image: bool = False
+    """The option policy sees its goal as an image channel stacked on the frame (the paper's
+    FourRooms agent; needs a domain with ``goal_image``, e.g. InitSet-FourRooms-v0)."""
+    start_state_stride: int = 1
+    """Use every k-th start state of S0 (1: all of them; the ``cpu`` preset uses 2 to halve a
+    sweep's cost). Skipped start states are not rolled out and not scored."""
+    gestation: int = 10
+    """Successful initiated rollouts of an option before its learned initiation set is used."""
     checkpoint_every: int = 1
     """Write a resumable checkpoint every this many episodes (0: never). Checkpoints hold the
     replays, which are large for image observations."""
     learner_kwargs: dict[str, Any] = field(default_factory=dict)
-    """Extra keyword arguments for the initiation learner."""
+    """Extra keyword arguments for the initiation learner (``ivf_kwargs`` merge over the
+    protocol's prioritized IVF: replay 1e5, batch 32, lr 1e-4, tau 5e-3, PER without IS weights)."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Extra keyword arguments for ``gym.make``."""
+    protocol_version: int = PROTOCOL_VERSION
+    """The procedure's version (see ``PROTOCOL_VERSION``); recorded, not a knob."""
 
     def __post_init__(self) -> None:
+        from sb3_initsets.experiments.policy import AGENTS
+
         if self.method not in METHODS:
             raise ValueError(
                 f"Unknown method {self.method!r}; choose from {list(METHODS)}.{suggest(self.method, METHODS)}"
             )
+        if self.agent not in AGENTS:
+            raise ValueError(
+                f"Unknown agent {self.agent!r}; choose from {list(AGENTS)}.{suggest(self.agent, AGENTS)}"
+            )
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+        if self.n_envs < 0:
+            raise ValueError(f"n_envs must be >= 0 (0 = all pairs at once), got {self.n_envs}")
+        if self.start_state_stride < 1:
+            raise ValueError(f"start_state_stride must be >= 1, got {self.start_state_stride}")
+        if self.gestation < 0:
+            raise ValueError(f"gestation must be >= 0, got {self.gestation}")
+        if self.ivf_update_every < 1 or not 0 <= self.ivf_updates_min <= self.ivf_updates_max:
+            raise ValueError(
+                "need ivf_update_every >= 1 and 0 <= ivf_updates_min <= ivf_updates_max, got "
+                f"{self.ivf_update_every}, {self.ivf_updates_min}, {self.ivf_updates_max}"
+            )
+        if self.protocol_version != PROTOCOL_VERSION:
+            raise ValueError(
+                f"this run was made with accuracy protocol version {self.protocol_version}; this "
+                f"library runs version {PROTOCOL_VERSION}: start it again in a new --out"
+            )
         if self.env_id not in gym.registry:
             raise ValueError(
                 f"Unknown env id {self.env_id!r}.{suggest(self.env_id, list(gym.registry))}"
@@ -117,7 +168,29 @@ class AccuracyConfig:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> AccuracyConfig:
         names = {f.name for f in fields(cls)}
+        d = {"protocol_version": 1, **d}  # files without the field predate versioning
         return cls(**{k: v for k, v in d.items() if k in names})
+
+    @classmethod
+    def from_preset(cls, name: str, **overrides: Any) -> AccuracyConfig:
+        """A config from a named preset (see ``PRESETS``) with ``overrides`` on top."""
+        if name not in PRESETS:
+            raise ValueError(
+                f"Unknown preset {name!r}; choose from {list(PRESETS)}.{suggest(name, PRESETS)}"
+            )
+        return cls(**{**PRESETS[name], **overrides})
+
+
+#: the protocol's IVF (reference: prioritized on |TD|, no importance weights)
+IVF_DEFAULTS: dict[str, Any] = dict(
+    prioritized=True,
+    alpha=0.6,
+    beta=0.0,
+    buffer_size=100_000,
+    batch_size=32,
+    learning_rate=1e-4,
+    tau=5e-3,
+)
 
 
 class InitiationLearnerLike(Protocol):
@@ -139,6 +212,10 @@ class InitiationLearnerLike(Protocol):
         terminated: bool | None = None,
     ) -> None: ...
 
+    def record_hindsight(
+        self, observations: np.ndarray, goal: np.ndarray, actions: np.ndarray
+    ) -> None: ...
+
     def update(
         self, policy: Callable | None = None, *, n_updates: int | None = None
     ) -> dict[str, float]: ...
@@ -156,6 +233,9 @@ class RandomGuess:
     def record_rollout(
         self, option, observations, goal, actions, success, keys=None, *, terminated=None
     ) -> None:
+        return None
+
+    def record_hindsight(self, observations, goal, actions) -> None:
         return None
 
     def update(self, policy=None, *, n_updates=None) -> dict[str, float]:
@@ -180,8 +260,8 @@ def make_learner(cfg: AccuracyConfig, view: gym.Env) -> InitiationLearnerLike:
     domain = find_domain(view)
     base = cfg.method.removeprefix("optimistic-")
     kwargs = dict(cfg.learner_kwargs)
-    if cfg.gestation is not None:
-        kwargs["gestation"] = cfg.gestation
+    kwargs["ivf_kwargs"] = {**IVF_DEFAULTS, **kwargs.get("ivf_kwargs", {})}
+    kwargs.setdefault("gestation", cfg.gestation)
     return InitiationLearner(
         base,
         optimistic=cfg.method.startswith("optimistic-"),
@@ -196,41 +276,65 @@ def make_learner(cfg: AccuracyConfig, view: gym.Env) -> InitiationLearnerLike:
 
 @dataclass
 class AccuracyResult:
-    """Per-episode decisions X and outcomes Y, both ``[episode, s0, option]`` bool arrays."""
+    """Per-episode decisions X and outcomes Y, both ``[episode, s0, option]`` bool arrays.
+
+    ``valid[s0, option]`` is False for pairs whose start state already satisfies the option's
+    termination: they are not rolled out and not scored (X = Y = False there).
+    """
 
     config: AccuracyConfig
     option_names: list[str]
     X: np.ndarray
     Y: np.ndarray
     out_dir: Path | None = None
+    valid: np.ndarray | None = None
+    train: list[dict[str, float]] = field(default_factory=list)
+    """Per-episode training statistics (policy updates, transitions appended, losses, IVF)."""
+
+    def __post_init__(self) -> None:
+        if self.valid is None:
+            self.valid = np.ones(self.X.shape[1:], dtype=bool)
+
+    def _mean(self, A: np.ndarray, axis: Any) -> np.ndarray:
+        v = np.broadcast_to(self.valid, A.shape)
+        return (A & v).sum(axis=axis) / np.maximum(v.sum(axis=axis), 1)
 
     @property
     def accuracy(self) -> np.ndarray:
-        """``[episode, option]`` agreement of X and Y over S0."""
-        return (self.X == self.Y).mean(axis=1)
+        """``[episode, option]`` agreement of X and Y over the scored pairs of S0."""
+        return self._mean(self.X == self.Y, 1)
 
     @property
     def true_size(self) -> np.ndarray:
-        """``[episode, option]`` fraction of S0 from which the option succeeded."""
-        return self.Y.mean(axis=1)
+        """``[episode, option]`` fraction of (scored) S0 from which the option succeeded."""
+        return self._mean(self.Y, 1)
 
     @property
     def predicted_size(self) -> np.ndarray:
-        return self.X.mean(axis=1)
+        return self._mean(self.X, 1)
+
+    @property
+    def overall_accuracy(self) -> np.ndarray:
+        return self._mean(self.X == self.Y, (1, 2))
+
+    @property
+    def overall_true_size(self) -> np.ndarray:
+        return self._mean(self.Y, (1, 2))
 
     def rows(self) -> list[dict[str, Any]]:
         rows = []
+        acc, ts, ps = self.accuracy, self.true_size, self.predicted_size
+        oa, ot, op = self.overall_accuracy, self.overall_true_size, self._mean(self.X, (1, 2))
         for ep in range(len(self.X)):
             for o, name in enumerate([*self.option_names, "all"]):
-                sl = slice(None) if name == "all" else o
-                X, Y = self.X[ep][:, sl], self.Y[ep][:, sl]
+                all_ = name == "all"
                 rows.append(
                     {
                         "episode": ep,
                         "option": name,
-                        "accuracy": float((X == Y).mean()),
-                        "true_size": float(Y.mean()),
-                        "predicted_size": float(X.mean()),
+                        "accuracy": float(oa[ep] if all_ else acc[ep, o]),
+                        "true_size": float(ot[ep] if all_ else ts[ep, o]),
+                        "predicted_size": float(op[ep] if all_ else ps[ep, o]),
                     }
                 )
         return rows
@@ -246,10 +350,6 @@ class AccuracyResult:
         return "\n".join(lines)
 
 
-def _pairs(n0: int, n_opt: int) -> list[tuple[int, int]]:
-    return [(s0, o) for s0 in range(n0) for o in range(n_opt)]
-
-
 def _epsilon(cfg: AccuracyConfig, ep: int) -> float:
     if cfg.epsilon_decay_episodes <= 0:
         return cfg.epsilon_end
@@ -263,6 +363,23 @@ def _seed_everything(seed: int) -> None:
     th.manual_seed(seed)
 
 
+def ivf_updates_for(cfg: AccuracyConfig, initiated_transitions: int) -> int:
+    """The IVF's updates for one sweep: ``min(max(n, lo), hi) // every`` (the reference)."""
+    n = min(max(int(initiated_transitions), cfg.ivf_updates_min), cfg.ivf_updates_max)
+    return n // cfg.ivf_update_every
+
+
+def scored_pairs(domain: Any) -> np.ndarray:
+    """``[s0, option]``: False where the start state already satisfies the option's termination."""
+    view = gym_options.OptionExecution(domain)
+    valid = np.ones((len(domain.start_states), len(domain.options)), dtype=bool)
+    for s0 in range(valid.shape[0]):
+        for o in range(valid.shape[1]):
+            view.reset(options={"option": o, "start_state": s0})
+            valid[s0, o] = not domain.termination(o, domain.options[o].goal)
+    return valid
+
+
 def run_accuracy(
     cfg: AccuracyConfig,
     out_dir: str | os.PathLike | None = None,
@@ -273,6 +390,13 @@ def run_accuracy(
     policy_act: Callable[[dict[str, np.ndarray], int], np.ndarray] | None = None,
 ) -> AccuracyResult:
     """Run Algorithm 1 and write its results to ``out_dir`` (when given).
+
+    Each sweep walks the scored (s0, option) pairs in chunks of ``n_envs`` rollouts stepped in
+    lockstep. Per chunk: the learner decides X for the chunk (so an option's gestation can end
+    mid-sweep), the rollouts run with the option policy acting as it behaves, the initiated
+    ones (X = 1) go to the learner (and their hindsight copies to its IVF) and to the policy's
+    replay, and the policy takes its online updates. After the sweep the IVF trains and the
+    classifiers are refit.
 
     Args:
         cfg: the settings.
@@ -290,86 +414,135 @@ def run_accuracy(
         raise ValueError(
             f"{cfg.env_id} has no start states S0: the accuracy experiment resets to each of them"
         )
+    if not isinstance(probe.action_space, gym.spaces.Discrete) and policy_act is None:
+        raise ValueError(
+            f"{cfg.env_id} has a continuous action space {probe.action_space}; the accuracy "
+            "experiment's option policy is a DQN-family learner (Discrete actions only)"
+        )
     n0, n_opt = len(domain.start_states), len(domain.options)
-    pairs = _pairs(n0, n_opt)
-    n_envs = cfg.n_envs or len(pairs)
+    valid = scored_pairs(domain)
+    valid[np.arange(n0) % cfg.start_state_stride != 0] = False
+    pairs = [(s0, o) for s0 in range(n0) for o in range(n_opt) if valid[s0, o]]
+    n_envs = min(cfg.n_envs or len(pairs), len(pairs))
     out = Path(out_dir) if out_dir is not None else None
 
     _seed_everything(cfg.seed)
     th.set_num_threads(cfg.torch_threads)
-    rollouts = BatchRollouts(make_domain, min(n_envs, len(pairs)))
+    rollouts = BatchRollouts(make_domain, n_envs)
     learner = learner if learner is not None else make_learner(cfg, probe)
     policy: GoalPolicy | None = None
     if policy_act is None:
+        goal_image = None
+        if cfg.goal_as_image:
+            goal_image = getattr(domain, "goal_image", None)
+            if goal_image is None:
+                raise ValueError(
+                    f"goal_as_image=True needs a domain that draws goals (goal_image); "
+                    f"{cfg.env_id} has none: use goal_as_image=False"
+                )
         policy = GoalPolicy(
             probe.observation_space,
             probe.action_space,
             domain.goal_reached,
             agent=cfg.agent,
             seed=cfg.seed,
-            her_k=cfg.her_k,
+            goal_image=goal_image,
             **cfg.policy_kwargs,
         )
     X = np.zeros((cfg.episodes, n0, n_opt), dtype=bool)
     Y = np.zeros((cfg.episodes, n0, n_opt), dtype=bool)
     start_ep = 0
+    history: list[dict[str, float]] = []
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        start_ep = _maybe_resume(out, cfg, X, Y, learner, policy) if resume else 0
+        if resume:
+            start_ep, history = _maybe_resume(out, cfg, X, Y, learner, policy)
         (out / "config.json").write_text(json.dumps(asdict(cfg), indent=2))
 
     start_obs = rollouts.start_observations(pairs)
     start_keys = rollouts.start_keys(pairs)
-    options_arr = np.array([o for _, o in pairs])
-    greedy = None
-    if policy is not None:
-
-        def greedy(obs: np.ndarray, goals: np.ndarray) -> np.ndarray:
-            return policy.greedy({"observation": obs, "desired_goal": goals})
+    options_arr = np.array([o for _, o in pairs], dtype=np.int64)
+    s0_arr = np.array([s for s, _ in pairs], dtype=np.int64)
+    ivf_policy = policy.act_on if policy is not None else None
 
     bar = _progress(range(start_ep, cfg.episodes), progress, desc=f"{cfg.method} seed {cfg.seed}")
     for ep in bar:
-        x = np.asarray(
-            learner.decide(
-                start_obs["observation"], start_obs["desired_goal"], options_arr, start_keys
-            ),
-            dtype=bool,
-        )
+        x = np.zeros(len(pairs), dtype=bool)
+        y = np.zeros(len(pairs), dtype=bool)
+        stats: dict[str, float] = {"policy_updates": 0.0}
+        losses: list[float] = []
+        initiated_steps = 0
         if policy is not None:
-            eps = _epsilon(cfg, ep)
-            trajs = rollouts.run(pairs, lambda b, eps=eps: policy.act(b, eps))
+            # noisy nets explore by themselves; anything else is epsilon-greedy
+            policy.epsilon = 0.0 if policy.noisy else _epsilon(cfg, ep)
+            act = lambda b: policy.act(b)  # noqa: E731
         else:
-            trajs = rollouts.run(pairs, lambda b, ep=ep: policy_act(b, ep))
-        y = np.array([t.success for t in trajs])
-        X[ep], Y[ep] = x.reshape(n0, n_opt), y.reshape(n0, n_opt)
-        chosen: list[Trajectory] = [t for t, xi in zip(trajs, x) if xi]
-        for t in chosen:
-            learner.record_rollout(
-                t.option,
-                t.observations["observation"],
-                t.observations["desired_goal"][0],
-                t.actions,
-                t.success,
-                t.keys,
-                terminated=t.terminated,
+            act = lambda b, ep=ep: policy_act(b, ep)  # noqa: E731
+        for lo in range(0, len(pairs), n_envs):
+            sl = slice(lo, lo + n_envs)
+            xc = np.asarray(
+                learner.decide(
+                    start_obs["observation"][sl],
+                    start_obs["desired_goal"][sl],
+                    options_arr[sl],
+                    start_keys[sl],
+                ),
+                dtype=bool,
             )
-        stats: dict[str, float] = {}
+            trajs = rollouts.run(pairs[sl], act)
+            x[sl] = xc
+            y[sl] = [t.success for t in trajs]
+            chosen: list[Trajectory] = [t for t, xi in zip(trajs, xc) if xi]
+            for t in chosen:
+                learner.record_rollout(
+                    t.option,
+                    t.observations["observation"],
+                    t.observations["desired_goal"][0],
+                    t.actions,
+                    t.success,
+                    t.keys,
+                    terminated=t.terminated,
+                )
+                initiated_steps += len(t)
+                if policy is not None:
+                    h = policy.hindsight(t)
+                    if h is not None:
+                        learner.record_hindsight(
+                            t.observations["observation"][: h.length + 1],
+                            h.goal,
+                            t.actions[: h.length],
+                        )
+            if policy is not None:
+                r = policy.on_appended(policy.add(chosen))
+                if r:
+                    stats["policy_updates"] += r["policy_updates"]
+                    losses.append(r["policy_loss"] * r["policy_updates"])
+        X[ep][s0_arr, options_arr], Y[ep][s0_arr, options_arr] = x, y
         if policy is not None:
-            policy.add(chosen)
-            loss = policy.update(cfg.policy_updates, 1.0 - (ep + 1) / cfg.episodes)
-            if loss is not None:
-                stats["policy_loss"] = loss
-        stats.update(learner.update(policy=greedy, n_updates=cfg.ivf_updates) or {})
+            stats["policy_transitions"] = float(policy.n_appended)
+        if losses:
+            stats["policy_loss"] = float(np.sum(losses) / stats["policy_updates"])
+        ivf = getattr(learner, "ivf", None)
+        n_ivf = ivf_updates_for(cfg, initiated_steps)
+        if ivf is None or ivf.size <= cfg.ivf_learning_starts:
+            n_ivf = 0
+        stats.update(learner.update(policy=ivf_policy, n_updates=n_ivf) or {})
+        history.append(stats)
         if out is not None:
             if cfg.checkpoint_every and (
                 (ep + 1) % cfg.checkpoint_every == 0 or ep + 1 == cfg.episodes
             ):
-                _checkpoint(out, ep, X, Y, learner, policy)
-            _write_metrics(out, AccuracyResult(cfg, domain.option_names, X[: ep + 1], Y[: ep + 1]))
+                _checkpoint(out, ep, X, Y, learner, policy, history)
+            _write_metrics(
+                out,
+                AccuracyResult(
+                    cfg, domain.option_names, X[: ep + 1], Y[: ep + 1], valid=valid, train=history
+                ),
+            )
         if hasattr(bar, "set_postfix"):
             bar.set_postfix(acc=f"{(x == y).mean():.3f}", size=f"{y.mean():.3f}")
 
-    result = AccuracyResult(cfg, domain.option_names, X, Y, out)
+    result = AccuracyResult(cfg, domain.option_names, X, Y, out, valid=valid, train=history)
     if out is not None:
         _write_metrics(out, result)
         try:
@@ -404,21 +577,25 @@ def _write_metrics(out: Path, result: AccuracyResult) -> None:
         "accuracy": result.accuracy.tolist(),
         "true_size": result.true_size.tolist(),
         "predicted_size": result.predicted_size.tolist(),
-        "overall_accuracy": (result.X == result.Y).mean(axis=(1, 2)).tolist(),
-        "overall_true_size": result.Y.mean(axis=(1, 2)).tolist(),
+        "overall_accuracy": result.overall_accuracy.tolist(),
+        "overall_true_size": result.overall_true_size.tolist(),
+        "scored_pairs": int(result.valid.sum()),
+        "train": result.train,
     }
     (out / "metrics.json").write_text(json.dumps(summary, indent=1))
 
 
-def _checkpoint(out: Path, ep: int, X, Y, learner, policy: GoalPolicy | None) -> None:
+def _checkpoint(
+    out: Path, ep: int, X, Y, learner, policy: GoalPolicy | None, history: list
+) -> None:
     ck = out / "checkpoint"
     ck.mkdir(exist_ok=True)
     tmp = ck / "state.tmp"
     state = {
         "episode": ep,
         "rng": (random.getstate(), np.random.get_state(), th.get_rng_state()),  # noqa: NPY002
-        "policy_rng": policy.rng if policy is not None else None,
-        "policy_n_calls": policy.model._n_calls if policy is not None else None,
+        "policy_counters": policy.counters() if policy is not None else None,
+        "train": list(history),
     }
     th.save({"learner": learner}, ck / "learner.pt.tmp")
     if policy is not None:
@@ -430,10 +607,12 @@ def _checkpoint(out: Path, ep: int, X, Y, learner, policy: GoalPolicy | None) ->
     os.replace(tmp, ck / "state.pkl")  # written last: marks the episode as finished
 
 
-def _maybe_resume(out: Path, cfg: AccuracyConfig, X, Y, learner, policy: GoalPolicy | None) -> int:
+def _maybe_resume(
+    out: Path, cfg: AccuracyConfig, X, Y, learner, policy: GoalPolicy | None
+) -> tuple[int, list]:
     ck = out / "checkpoint"
     if not (ck / "state.pkl").exists():
-        return 0
+        return 0, []
     old = AccuracyConfig.from_dict(json.loads((out / "config.json").read_text()))
     a, b = asdict(old), asdict(cfg)
     a.pop("episodes"), b.pop("episodes")
@@ -452,9 +631,8 @@ def _maybe_resume(out: Path, cfg: AccuracyConfig, X, Y, learner, policy: GoalPol
     learner.__dict__.update(saved.__dict__)
     if policy is not None:
         policy.load_state(str(ck / "policy"))
-        policy.rng = state["policy_rng"]
-        policy.model._n_calls = state["policy_n_calls"]
+        policy.load_counters(state["policy_counters"])
     random.setstate(state["rng"][0])
     np.random.set_state(state["rng"][1])  # noqa: NPY002
     th.set_rng_state(state["rng"][2])
-    return done
+    return done, list(state.get("train", []))[:done]

@@ -1,7 +1,8 @@
 """The initiation decision I_o(s): a score, an optional bonus, a threshold and a gestation period.
 
-``I_o(s) = True`` while option o is in its gestation period (its first ``gestation`` rollouts,
-default 5: the option may start anywhere until it has some data), else
+``I_o(s) = True`` while option o is in its gestation period (until it has ``gestation``
+successful rollouts, default 5, as in the authors' code: the option may start anywhere until
+its learner has seen it succeed; ``gestation_by="rollouts"`` counts every rollout instead), else
 ``score(s) + bonus(s) > threshold``. The score is the IVF value V(s, g) (the GVF method) or a
 classifier's probability. The optimistic threshold is 0.5 (Table 4), the pessimistic one 0.75;
 pessimistic decisions never add the bonus.
@@ -16,7 +17,10 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["InitiationDecision"]
+__all__ = ["InitiationDecision", "GESTATION_BY"]
+
+#: what ends an option's gestation: its successful rollouts, or all its rollouts
+GESTATION_BY = ("successes", "rollouts")
 
 
 class InitiationDecision:
@@ -26,7 +30,10 @@ class InitiationDecision:
         >>> d = InitiationDecision(n_options=2, gestation=1)
         >>> d.decide(np.array([0.1, 0.1]), np.array([0, 1])).tolist()   # both in gestation
         [True, True]
-        >>> d.record(0)
+        >>> d.record(0, success=False)   # a failure does not end gestation
+        >>> d.decide(np.array([0.1]), np.array([0])).tolist()
+        [True]
+        >>> d.record(0, success=True)
         >>> d.decide(np.array([0.1, 0.6, 0.6]), np.array([0, 0, 0])).tolist()
         [False, True, True]
         >>> d.decide(np.array([0.6, 0.8]), np.array([0, 0]), pessimistic=True).tolist()
@@ -40,6 +47,7 @@ class InitiationDecision:
         threshold: float = 0.5,
         pessimistic_threshold: float = 0.75,
         gestation: int = 5,
+        gestation_by: str = "successes",
     ) -> None:
         if (
             isinstance(n_options, bool)
@@ -53,13 +61,19 @@ class InitiationDecision:
             or gestation < 0
         ):
             raise ValueError(f"gestation must be an int >= 0, got {gestation!r}")
+        if gestation_by not in GESTATION_BY:
+            raise ValueError(
+                f"gestation_by must be one of {list(GESTATION_BY)}, got {gestation_by!r}"
+            )
         for name, t in (("threshold", threshold), ("pessimistic_threshold", pessimistic_threshold)):
             if not 0.0 <= t <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {t}")
         self.n_options = int(n_options)
         self.threshold, self.pessimistic_threshold = float(threshold), float(pessimistic_threshold)
         self.gestation = int(gestation)
+        self.gestation_by = gestation_by
         self.rollouts = np.zeros(self.n_options, dtype=np.int64)
+        self.successes = np.zeros(self.n_options, dtype=np.int64)
 
     def _options(self, options: Any, n: int) -> np.ndarray:
         o = np.asarray(options)
@@ -72,15 +86,21 @@ class InitiationDecision:
             raise ValueError(f"option {bad} is out of range 0..{self.n_options - 1}")
         return o
 
-    def record(self, option: int, n: int = 1) -> None:
-        """Count ``n`` finished rollouts of ``option`` (ends its gestation eventually)."""
+    def record(self, option: int, n: int = 1, *, success: bool = True) -> None:
+        """Count ``n`` finished rollouts of ``option``, successful or not."""
         if not 0 <= int(option) < self.n_options:
             raise ValueError(f"option {int(option)} is out of range 0..{self.n_options - 1}")
         self.rollouts[int(option)] += n
+        if success:
+            self.successes[int(option)] += n
+
+    def _gestating(self, o: np.ndarray) -> np.ndarray:
+        counts = self.successes if self.gestation_by == "successes" else self.rollouts
+        return counts[o] < self.gestation
 
     def in_gestation(self, options: np.ndarray) -> np.ndarray:
         o = self._options(options, len(options))
-        return self.rollouts[o] < self.gestation
+        return self._gestating(o)
 
     def decide(
         self,
@@ -99,10 +119,11 @@ class InitiationDecision:
             if bonus is not None:
                 s = s + np.asarray(bonus, dtype=np.float64)
             passed = s > self.threshold
-        return passed | (self.rollouts[o] < self.gestation)
+        return passed | self._gestating(o)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"rollouts": self.rollouts.copy()}
+        return {"rollouts": self.rollouts.copy(), "successes": self.successes.copy()}
 
     def load_state_dict(self, st: dict[str, Any]) -> None:
         self.rollouts = np.asarray(st["rollouts"], dtype=np.int64).copy()
+        self.successes = np.asarray(st.get("successes", st["rollouts"]), dtype=np.int64).copy()

@@ -60,7 +60,8 @@ class InitiationLearner:
         bonus_scale: count-bonus scale c (``None``: Table 2, 0.1 binary / 0.5 gvf, weighted).
         competence_scale: weight of the competence-progress bonus (0: off; needs the IVF).
         threshold, pessimistic_threshold: decision thresholds (0.5, 0.75).
-        gestation: rollouts per option during which it is available everywhere (5).
+        gestation: successful rollouts per option until which it is available everywhere (5).
+        gestation_by: ``"successes"`` (default, the authors' rule) or ``"rollouts"``.
         updates_per_transition: IVF minibatch updates per recorded transition in ``update``.
         key_fn: observation -> hashable key for the count bonus when ``keys`` are not given.
         seed: seeds every network, replay and the random baseline.
@@ -95,6 +96,7 @@ class InitiationLearner:
         threshold: float = 0.5,
         pessimistic_threshold: float = 0.75,
         gestation: int = 5,
+        gestation_by: str = "successes",
         updates_per_transition: float = 1.0,
         key_fn: Callable[[Any], Hashable] = default_key,
         seed: int | None = None,
@@ -120,6 +122,7 @@ class InitiationLearner:
             threshold=threshold,
             pessimistic_threshold=pessimistic_threshold,
             gestation=gestation,
+            gestation_by=gestation_by,
             updates_per_transition=updates_per_transition,
             seed=seed,
         )
@@ -129,6 +132,7 @@ class InitiationLearner:
             threshold=threshold,
             pessimistic_threshold=pessimistic_threshold,
             gestation=gestation,
+            gestation_by=gestation_by,
         )
         self.n_options = self.decision.n_options
         self.observation_space, self.goal_space, self.action_space = (
@@ -287,8 +291,32 @@ class InitiationLearner:
         else:
             key = keys
         self.optimism.count([key], [option])
-        self.decision.record(option)
+        self.decision.record(option, success=success)
         self.n_rollouts += 1
+
+    def record_hindsight(self, observations: Any, goal: np.ndarray, actions: np.ndarray) -> None:
+        """Add a hindsight-relabelled rollout to the IVF's replay only (no-op without an IVF).
+
+        ``observations`` are ``s_0..s_k`` of a rollout whose last state reaches ``goal`` for the
+        first time (e.g. HER's "final" relabel): cumulant 1 and done on the last transition.
+        Counts, gestation and classifiers are untouched: the option did not pursue ``goal``.
+        """
+        if self.ivf is None:
+            return
+        T = _len(observations) - 1
+        if T < 1:
+            raise ValueError(f"a rollout needs at least 2 observations (s_0 and s_1), got {T + 1}")
+        actions = np.asarray(actions)
+        if len(actions) != T:
+            raise ValueError(f"actions has {len(actions)} entries, expected T = {T}")
+        goal = np.asarray(goal, np.float32)
+        if goal.shape != self.goal_space.shape:
+            raise ValueError(f"goal has shape {goal.shape}, expected {self.goal_space.shape}")
+        c = np.zeros(T, np.float32)
+        c[-1] = 1.0
+        first, rest = _take(observations, np.arange(T)), _take(observations, np.arange(1, T + 1))
+        self.ivf.add(first, goal, actions, rest, c, c.copy())
+        self._pending += T
 
     # -- learning ------------------------------------------------------------------------
     def update(

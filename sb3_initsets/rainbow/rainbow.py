@@ -108,6 +108,13 @@ def categorical_projection(
     return projected.view(batch_size, n_atoms)
 
 
+def _cat_obs(a: Any, b: Any) -> Any:
+    """Stack two observation batches (tensors or dicts of tensors) along the batch axis."""
+    if isinstance(a, dict):
+        return {k: th.cat((a[k], b[k])) for k in a}
+    return th.cat((a, b))
+
+
 class RainbowDQN(OffPolicyAlgorithm):
     """Rainbow DQN (Hessel et al., 2018) with each of its six components switchable.
 
@@ -498,11 +505,19 @@ class RainbowDQN(OffPolicyAlgorithm):
             actions = data.actions.long().reshape(-1)
             rows = th.arange(actions.shape[0], device=actions.device)
 
+            n_batch = actions.shape[0]
+            if self.double_q:
+                # one online forward for s and s' together (same noise draw): rows of s' carry
+                # no loss, so they cost no gradient, and the op count of a forward is saved
+                both = self.q_net(_cat_obs(data.observations, data.next_observations))
+                current_out = both[:n_batch]
+            else:
+                current_out = self.q_net(data.observations)
             with th.no_grad():
                 target_out = self.q_net_target(data.next_observations)
                 if self.double_q:
                     # the online net picks the next action, the target net evaluates it
-                    next_actions = self.q_net.q_values(data.next_observations).argmax(dim=1)
+                    next_actions = self.q_net.to_q_values(both[n_batch:].detach()).argmax(dim=1)
                 else:
                     next_actions = self.q_net_target.to_q_values(target_out).argmax(dim=1)
                 if self.distributional:
@@ -514,7 +529,6 @@ class RainbowDQN(OffPolicyAlgorithm):
                     next_q = target_out[rows, next_actions].reshape(-1, 1)
                     target = data.rewards + (1.0 - data.dones) * discounts * next_q
 
-            current_out = self.q_net(data.observations)
             if self.distributional:
                 log_probs = F.log_softmax(current_out[rows, actions], dim=-1)
                 # KL(target || current); its gradient is the cross-entropy's, and it is the

@@ -19,30 +19,40 @@ ENV = "InitSet-FourRooms-Symbolic-v0"
 TINY = dict(
     episodes=2,
     env_kwargs={"horizon": 10},
-    policy_updates=20,
-    ivf_updates=20,
-    her_k=1,
-    policy_kwargs={"buffer_size": 20_000, "learning_starts": 100, "net_arch": [16]},
+    gestation=2,
+    ivf_updates_min=20,
+    ivf_updates_max=40,
+    ivf_learning_starts=100,
+    policy_kwargs={
+        "buffer_size": 20_000,
+        "learning_starts": 100,
+        "net_arch": [16],
+        "update_every": 64,
+    },
 )
 
 
 class ScriptedLearner:
-    """X = (start-state index is even); remembers what it was given."""
+    """X = (x + y of the start cell is even); remembers what it was given."""
 
-    def __init__(self, n_opt: int) -> None:
-        self.n_opt = n_opt
+    def __init__(self) -> None:
         self.recorded: list[tuple[int, int, bool]] = []
+        self.calls = 0
         self.updates = 0
 
     def decide(self, obs, goals, options, keys=None):
-        s0 = np.arange(len(options)) // self.n_opt
-        return s0 % 2 == 0
+        self.calls += 1
+        cell = np.rint(obs[:, :2] * 18).astype(int)
+        return cell.sum(axis=1) % 2 == 0
 
     def record_rollout(
         self, option, observations, goal, actions, success, keys=None, *, terminated=None
     ):
         assert len(observations) == len(actions) + 1 == len(keys)
         self.recorded.append((option, len(actions), success))
+
+    def record_hindsight(self, observations, goal, actions):
+        raise AssertionError("no hindsight copies without a trained policy")
 
     def update(self, policy=None, *, n_updates=None):
         self.updates += 1
@@ -55,7 +65,7 @@ def turn_left(batch, episode):
 
 
 def test_bookkeeping_against_known_learner_and_policy() -> None:
-    learner = ScriptedLearner(4)
+    learner = ScriptedLearner()
     cfg = AccuracyConfig(
         env_id=ENV, method="random", episodes=2, n_envs=300, env_kwargs={"horizon": 10}
     )
@@ -63,18 +73,21 @@ def test_bookkeeping_against_known_learner_and_policy() -> None:
     d = gym.make(ENV).unwrapped
     cells = [s.state.agent_pos for s in d.start_states]
     centres = [tuple(o.info["cell"]) for o in d.options]
-    Y = np.array([[c == centre for centre in centres] for c in cells])
-    X = np.array([[i % 2 == 0] * 4 for i in range(len(cells))])
+    # a pair whose start state is the option's own centre is already terminated: not scored
+    valid = np.array([[c != centre for centre in centres] for c in cells])
+    np.testing.assert_array_equal(res.valid, valid)
+    assert valid.sum() == 260 * 4 - 4
+    X = np.array([[(c[0] + c[1]) % 2 == 0] * 4 for c in cells]) & valid
     for ep in range(2):
-        np.testing.assert_array_equal(res.Y[ep], Y)
+        np.testing.assert_array_equal(res.Y[ep], np.zeros_like(valid))  # turning never arrives
         np.testing.assert_array_equal(res.X[ep], X)
-    np.testing.assert_allclose(res.true_size[-1], Y.mean(axis=0))  # one centre cell per option
-    np.testing.assert_allclose(res.accuracy[-1], (X == Y).mean(axis=0))
-    # only X = 1 rollouts reach the learner: 130 even start states x 4 options per episode
+    np.testing.assert_allclose(res.true_size[-1], 0.0)
+    np.testing.assert_allclose(res.accuracy[-1], 1 - X.sum(0) / valid.sum(0))
+    # decisions per chunk of 300 pairs: ceil(1036 / 300) = 4 calls per sweep
+    assert learner.calls == 2 * 4
+    # only X = 1 rollouts reach the learner, every one a horizon-length failure
     assert len(learner.recorded) == 2 * X.sum() and learner.updates == 2
-    succ = [r for r in learner.recorded if r[2]]
-    assert all(length == 1 for _, length, _ in succ)  # a turn in place on the centre
-    assert {length for _, length, ok in learner.recorded if not ok} == {10}
+    assert {(length, ok) for _, length, ok in learner.recorded} == {(10, False)}
 
 
 def test_batched_equals_sequential_rollouts() -> None:
@@ -117,11 +130,12 @@ def test_tiny_run_of_each_method(method: str, tmp_path) -> None:
         "all",
     }
     last_all = [r for r in rows if r["episode"] == "1" and r["option"] == "all"][0]
-    assert float(last_all["accuracy"]) == pytest.approx((res.X[1] == res.Y[1]).mean())
+    assert float(last_all["accuracy"]) == pytest.approx((res.X[1] == res.Y[1])[res.valid].mean())
+    v = res.valid
     if method != "random":
-        assert res.X[0].all()  # gestation: every option is available everywhere at first
+        assert res.X[0][v].all()  # gestation: every option is available everywhere at first
     if method == "always":
-        assert res.X.all() and np.allclose(res.accuracy, res.true_size)
+        assert res.X[:, v].all() and np.allclose(res.accuracy, res.true_size)
 
 
 def test_same_seed_same_csv_and_resume(tmp_path) -> None:
@@ -198,8 +212,10 @@ def test_cli_accuracy_and_compare(tmp_path, capsys) -> None:
                     "2",
                     "--seed",
                     str(seed),
-                    "--policy-updates",
-                    "0",
+                    "--agent",
+                    "dqn",
+                    "--preset",
+                    "quick",
                     "--horizon",
                     "10",
                     "--out",
@@ -225,7 +241,7 @@ def test_rainbow_as_option_policy() -> None:
         env_id=ENV, method="gvf", seed=0, agent="rainbow", **{**TINY, "episodes": 1}
     )
     res = run_accuracy(cfg, None, progress=False)
-    assert res.X.shape == (1, 260, 4) and res.X[0].all()
+    assert res.X.shape == (1, 260, 4) and res.X[0][res.valid].all()
 
 
 def test_cli_presets_for_image_domains() -> None:
@@ -240,3 +256,4 @@ def test_cli_presets_for_image_domains() -> None:
     args = build_parser().parse_args(["accuracy", "--out", "x", "--n-envs", "16"])
     cfg = _config(args, "gvf", 0)
     assert cfg.n_envs == 16 and cfg.checkpoint_every == 1 and "buffer_size" not in cfg.policy_kwargs
+    assert cfg.agent == "rainbow" and cfg.start_state_stride == 2  # the cpu preset's protocol

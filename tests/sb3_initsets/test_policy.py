@@ -1,12 +1,13 @@
-"""The accuracy experiment's option policy: batched acting and trajectory insertion with HER."""
+"""The accuracy experiment's option policy: batched acting, HER's "final" relabel, online updates."""
 
 from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
 
-from sb3_initsets.experiments.policy import GoalPolicy
+from sb3_initsets.experiments.policy import GoalPolicy, final_relabel, match_layout
 from sb3_initsets.experiments.rollouts import Trajectory
 
 ENV = "InitSet-FourRooms-Symbolic-v0"
@@ -26,7 +27,7 @@ def make_traj(
             "achieved_goal": pos,
             "desired_goal": np.repeat(np.array([goal], np.float32) / 18, T + 1, axis=0),
         },
-        actions=np.full(T, 2),
+        actions=np.arange(T) % 3,
         rewards=np.array([0.0] * (T - 1) + [float(terminated)], np.float32),
         success=terminated,
         keys=[None] * (T + 1),
@@ -39,59 +40,124 @@ def view() -> gym.Env:
     return gym.make(ENV)
 
 
-def policy(view: gym.Env, agent: str, her_k: int) -> GoalPolicy:
+def policy(view: gym.Env, agent: str, **kw) -> GoalPolicy:
     d = view.unwrapped
-    return GoalPolicy(
-        view.observation_space,
-        view.action_space,
-        d.goal_reached,
-        agent=agent,
-        her_k=her_k,
-        buffer_size=1000,
-        learning_starts=2,
-        net_arch=[8],
-        seed=0,
+    kw = {"buffer_size": 1000, "learning_starts": 2, "net_arch": [8], "seed": 0, **kw}
+    return GoalPolicy(view.observation_space, view.action_space, d.goal_reached, agent=agent, **kw)
+
+
+def test_final_relabel_cuts_at_the_first_reach_and_skips_trivial(view) -> None:
+    goal_reached = view.unwrapped.goal_reached
+    # s_0..s_5 visit (3,1) at step 2 and again at the end: the copy ends at the first visit
+    cells = [(1, 1), (2, 1), (3, 1), (4, 1), (4, 2), (3, 1)]
+    h = final_relabel(np.array(cells, np.float32) / 18, goal_reached)
+    assert h is not None and h.length == 2
+    np.testing.assert_allclose(h.goal, np.array([3, 1], np.float32) / 18)
+    np.testing.assert_array_equal(h.rewards, [0.0, 1.0])
+    # s_0 already achieves the final goal: nothing to relabel
+    assert final_relabel(np.array([(1, 1), (2, 1), (1, 1)], np.float32) / 18, goal_reached) is None
+
+
+@pytest.mark.parametrize("agent", ["dqn", "rainbow"])
+def test_buffer_gets_each_trajectory_and_its_final_copy_as_separate_episodes(view, agent) -> None:
+    p = policy(view, agent)
+    a = make_traj([(1, 1), (2, 1), (3, 1), (4, 1)], goal=(5, 5), terminated=False)  # horizon cut
+    b = make_traj([(4, 5), (5, 5)], goal=(5, 5), terminated=True)  # success; final = its goal
+    assert p.add([a, b]) == 3 + 3 + 1 + 1
+    buf = p.model.replay_buffer
+    assert buf.size() == 8
+    g = buf.observations["desired_goal"][:8, 0] * 18
+    # a (goal 5,5), a's copy (goal = its last cell 4,1), b, b's copy (goal = 5,5 again)
+    np.testing.assert_allclose(g[:3], [[5, 5]] * 3, atol=1e-5)
+    np.testing.assert_allclose(g[3:6], [[4, 1]] * 3, atol=1e-5)
+    np.testing.assert_allclose(g[6:8], [[5, 5]] * 2, atol=1e-5)
+    np.testing.assert_array_equal(buf.rewards[:8, 0], [0, 0, 0, 0, 0, 1, 1, 1])
+    # every episode ends with done; only a's horizon cut is a timeout (it bootstraps)
+    np.testing.assert_array_equal(buf.dones[:8, 0], [0, 0, 1, 0, 0, 1, 1, 1])
+    np.testing.assert_array_equal(buf.timeouts[:8, 0], [0, 0, 1, 0, 0, 0, 0, 0])
+    # the copy keeps the original's states and actions
+    np.testing.assert_array_equal(buf.actions[3:6, 0, 0], a.actions)
+    np.testing.assert_allclose(
+        buf.next_observations["observation"][3:6, 0], a.observations["observation"][1:]
     )
-
-
-def test_dqn_buffer_gets_trajectory_and_her_relabels(view) -> None:
-    p = policy(view, "dqn", her_k=2)
-    tr = make_traj([(1, 1), (2, 1), (3, 1), (4, 1)], goal=(5, 5), terminated=False)
-    assert p.add([tr]) == 3 * (1 + 2)
-    buf = p.model.replay_buffer
-    assert buf.size() == 9
-    np.testing.assert_array_equal(buf.rewards[:3, 0], [0, 0, 0])  # the real goal is never reached
-    np.testing.assert_array_equal(buf.dones[:3, 0], [0, 0, 0])  # truncated: bootstrap
-    # relabelled goals are achieved later in the same rollout; reward 1 exactly where reached
-    goals = buf.observations["desired_goal"][3:9, 0]
-    reached = np.all(np.isclose(buf.next_observations["observation"][3:9, 0, :2], goals), axis=1)
-    np.testing.assert_array_equal(buf.rewards[3:9, 0], reached.astype(np.float32))
-    np.testing.assert_array_equal(buf.dones[3:9, 0], reached.astype(np.float32))
-    assert reached.any()
     assert "achieved_goal" not in buf.observations  # pi(s, g) sees the state and the goal only
-    assert p.update(5) is not None
 
 
-def test_rainbow_buffer_marks_every_rollout_end(view) -> None:
-    p = policy(view, "rainbow", her_k=0)
-    a = make_traj([(1, 1), (2, 1), (3, 1)], goal=(5, 5), terminated=False)
-    b = make_traj([(4, 5), (5, 5)], goal=(5, 5), terminated=True)
-    p.add([a, b])
+def test_rainbow_n_step_windows_stay_inside_one_goal(view) -> None:
+    """The old defect: 3-step windows ran from one relabelled goal's slots into another's."""
+    p = policy(view, "rainbow", prioritized_replay=False)
+    walk = make_traj(
+        [(1, 1), (2, 1), (3, 1), (4, 1), (5, 1), (6, 1), (7, 1)], (8, 8), terminated=False
+    )
+    p.add([walk])
     buf = p.model.replay_buffer
-    # rollout ends are episode ends for the n-step buffer; the horizon cut is a timeout
-    np.testing.assert_array_equal(buf.dones[:3, 0], [0, 1, 1])
-    np.testing.assert_array_equal(buf.timeouts[:3, 0], [0, 1, 0])
-    p.update(3, progress_remaining=0.0)
-    assert p.model._current_progress_remaining == 0.0
+    n = buf.size()
+    samples = buf._get_samples(np.arange(n))
+    goals = samples.observations["desired_goal"].numpy()
+    nxt = samples.next_observations["desired_goal"].numpy()
+    np.testing.assert_array_equal(goals, nxt)  # a window's bootstrap state keeps its goal
+    # hand computation for the copy (goal (7,1), reached at its last step 5): slot 6+3 -> 1 step
+    copy = slice(6, 12)
+    R = samples.rewards.numpy()[copy, 0]
+    D = samples.dones.numpy()[copy, 0]
+    np.testing.assert_allclose(R, [0, 0, 0, 0.99**2, 0.99, 1.0], rtol=1e-6)
+    np.testing.assert_array_equal(D, [0, 0, 0, 1, 1, 1])
 
 
-def test_act_is_one_batched_epsilon_greedy_call(view) -> None:
-    p = policy(view, "dqn", her_k=0)
+def test_online_schedule_one_update_per_four_transitions_and_target_copies(view) -> None:
+    p = policy(view, "rainbow", learning_starts=20, target_update_transitions=36)
+    tr = make_traj([(1, y) for y in range(1, 9)] + [(2, 8)] * 3, (8, 8), terminated=False)  # T=10
+    n = p.add([tr])  # 10 + copy of 8 (goal (2,8) first reached at step 8)
+    assert n == 18 and p.on_appended(n) == {}  # replay below learning_starts: no update owed
+    before = [t.clone() for t in p.model.q_net_target.parameters()]
+    r = p.on_appended(p.add([tr]))  # 36 appended: updates at transitions 20, 24, ..., 36
+    assert r["policy_updates"] == 5 and p.n_updates == 5
+    # the copy at transition 36 made the target the online network after those updates
+    for a, b, old in zip(p.model.q_net.parameters(), p.model.q_net_target.parameters(), before):
+        assert th.equal(a, b) and not th.equal(b, old)
+    copied = [t.clone() for t in p.model.q_net_target.parameters()]
+    p.on_appended(p.add([tr]))  # 54 appended: 4 more updates (40..52), no copy before 72
+    assert p.n_updates == 9
+    assert all(th.equal(a, b) for a, b in zip(copied, p.model.q_net_target.parameters()))
+    assert not all(th.equal(a, b) for a, b in zip(copied, p.model.q_net.parameters()))
+
+
+def test_rainbow_acts_with_fresh_noise_and_dqn_epsilon(view) -> None:
+    p = policy(view, "rainbow", net_arch=[32])
     obs = {
-        k: np.stack([view.observation_space[k].sample() for _ in range(64)])
+        k: np.stack([view.observation_space[k].sample() for _ in range(256)])
         for k in view.observation_space.spaces
     }
-    greedy = p.greedy(obs)
-    assert greedy.shape == (64,)
-    np.testing.assert_array_equal(p.act(obs, 0.0), greedy)
-    assert (p.act(obs, 1.0) != greedy).any()
+    acts = np.stack([p.act(obs) for _ in range(10)])
+    assert acts.shape == (10, 256)
+    assert (acts != acts[0]).any()  # new noise every call changes some actions
+    np.testing.assert_array_equal(p.greedy(obs), p.greedy(obs))  # the mean network is fixed
+    q = policy(view, "dqn")
+    q.epsilon = 0.0
+    greedy = q.greedy(obs)
+    np.testing.assert_array_equal(q.act(obs), greedy)
+    q.epsilon = 1.0
+    assert (q.act(obs) != greedy).any()
+
+
+def test_match_layout_transposes_images_to_the_model_layout() -> None:
+    space = gym.spaces.Dict(
+        {
+            "observation": gym.spaces.Box(0, 255, (2, 6, 5), np.uint8),
+            "g": gym.spaces.Box(0, 1, (2,)),
+        }
+    )
+    hwc = np.arange(4 * 6 * 5 * 2, dtype=np.uint8).reshape(4, 6, 5, 2)
+    out = match_layout({"observation": hwc, "g": np.zeros((4, 2))}, space)
+    np.testing.assert_array_equal(out["observation"], hwc.transpose(0, 3, 1, 2))
+    with pytest.raises(ValueError, match="expects \\(2, 6, 5\\)"):
+        match_layout({"observation": np.zeros((4, 3, 3, 3)), "g": np.zeros((4, 2))}, space)
+
+
+def test_bad_settings(view) -> None:
+    with pytest.raises(ValueError, match="Unknown agent 'rainbw'"):
+        policy(view, "rainbw")
+    with pytest.raises(ValueError, match="Unknown her mode 'future'"):
+        policy(view, "dqn", her="future")
+    with pytest.raises(TypeError, match="Discrete action space"):
+        GoalPolicy(view.observation_space, gym.spaces.Box(-1, 1, (2,)), None)

@@ -54,7 +54,8 @@ def _config(args: argparse.Namespace, method: str, seed: int):
         kw["env_id"] = args.env
     kw.setdefault("env_id", DEFAULT_ENV)
     for k, v in IMAGE_PRESETS.get(kw["env_id"], {}).items():
-        kw.setdefault(k, v)
+        # the domain's memory sizing goes under the preset's own settings (dicts merge)
+        kw[k] = {**v, **kw[k]} if isinstance(v, dict) and k in kw else kw.get(k, v)
     if args.episodes is not None:
         kw["episodes"] = args.episodes
     if args.horizon is not None:

@@ -58,9 +58,19 @@ METHODS = (
 PROTOCOL_VERSION = 2
 
 #: Named presets: keyword overrides of :class:`AccuracyConfig` (``--preset`` on the CLI).
-#: ``paper`` is the authors' setting (the 84x84 domain, 7 actions, 1,001 sweeps); ``cpu`` the
-#: same procedure on the symbolic domain sized for a 2-core machine; ``quick`` the README's
-#: main job (``make run``).
+#: ``paper`` is the authors' setting (the 84x84 domain with the goal as an image channel, 7
+#: actions, RainbowDQN, 1,001 sweeps). ``cpu`` is the same procedure sized for a 2-core machine:
+#: the symbolic domain, every 4th start state, 6 sweeps, and SB3 DQN with a 256x256 network as
+#: the option policy, because in this budget RainbowDQN (and DQN 64x64) barely learned (see
+#: docs/results.md, "option policy"). ``quick`` is the README's main job (``make run``).
+_CPU = dict(
+    env_id="InitSet-FourRooms-Symbolic-v0",
+    episodes=6,
+    start_state_stride=4,
+    agent="dqn",
+    epsilon_decay_episodes=5,
+    policy_kwargs={"net_arch": [256, 256]},
+)
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": dict(
         env_id="InitSet-FourRooms-v0",
@@ -70,8 +80,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         policy_kwargs={"buffer_size": 100_000},
         checkpoint_every=5,
     ),
-    "cpu": dict(env_id="InitSet-FourRooms-Symbolic-v0", episodes=10, start_state_stride=2),
-    "quick": dict(env_id="InitSet-FourRooms-Symbolic-v0", episodes=4, start_state_stride=2),
+    "cpu": _CPU,
+    "quick": {**_CPU, "episodes": 4},
 }
 
 

@@ -256,4 +256,38 @@ def test_cli_presets_for_image_domains() -> None:
     args = build_parser().parse_args(["accuracy", "--out", "x", "--n-envs", "16"])
     cfg = _config(args, "gvf", 0)
     assert cfg.n_envs == 16 and cfg.checkpoint_every == 1 and "buffer_size" not in cfg.policy_kwargs
-    assert cfg.agent == "rainbow" and cfg.start_state_stride == 2  # the cpu preset's protocol
+    assert cfg.agent == "dqn" and cfg.start_state_stride == 4  # the cpu preset
+
+
+def test_presets_and_protocol_refusals(tmp_path) -> None:
+    from sb3_initsets.experiments.accuracy import PRESETS, PROTOCOL_VERSION
+
+    cfg = AccuracyConfig.from_preset("cpu", method="gvf")
+    assert cfg.start_state_stride == PRESETS["cpu"]["start_state_stride"] and cfg.method == "gvf"
+    paper = AccuracyConfig.from_preset("paper")
+    assert (
+        paper.agent == "rainbow" and paper.goal_as_image and paper.env_id == "InitSet-FourRooms-v0"
+    )
+    with pytest.raises(ValueError, match=re.escape("Unknown preset 'cpuu'; choose from")):
+        AccuracyConfig.from_preset("cpuu")
+    with pytest.raises(ValueError, match=re.escape("Unknown agent 'rainbw'; choose from")):
+        AccuracyConfig(agent="rainbw")
+    with pytest.raises(ValueError, match="goal_as_image=True needs a domain that draws goals"):
+        run_accuracy(
+            AccuracyConfig(env_id="InitSet-MontezumaRevenge-v0", goal_as_image=True, episodes=1),
+            None,
+            progress=False,
+        )
+    # a dqn run resumed as rainbow is refused, naming the setting
+    small = {**TINY, "episodes": 1, "start_state_stride": 52}
+    run_accuracy(AccuracyConfig(env_id=ENV, agent="dqn", **small), tmp_path, progress=False)
+    with pytest.raises(ValueError, match=re.escape("{'agent': ('dqn', 'rainbow')}")):
+        run_accuracy(AccuracyConfig(env_id=ENV, agent="rainbow", **small), tmp_path, progress=False)
+    # a run folder of another protocol version is refused with what to do
+    c = json.loads((tmp_path / "config.json").read_text())
+    c["protocol_version"] = PROTOCOL_VERSION - 1
+    (tmp_path / "config.json").write_text(json.dumps(c))
+    with pytest.raises(
+        ValueError, match="accuracy protocol version 1; this library runs version 2"
+    ):
+        run_accuracy(AccuracyConfig(env_id=ENV, agent="dqn", **small), tmp_path, progress=False)

@@ -1,0 +1,166 @@
+"""Make docs/results.md's numbers: every method x seed of the accuracy experiment, then a summary.
+
+    .venv/bin/python scripts/results_accuracy.py --out runs/results --jobs 2
+    .venv/bin/python scripts/results_accuracy.py --out runs/results --summary-only
+
+Runs are resumable (each run directory checkpoints every sweep; a finished run is skipped), so
+rerunning the same command after an interruption finishes only what is missing. The summary
+(``summary.csv``, ``summary.json``, ``curves.png``) gives per method the final-sweep accuracy and
+true size with mean and 95% percentile-bootstrap intervals over seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+
+METHODS = [
+    "binary",
+    "weighted",
+    "gvf",
+    "optimistic-binary",
+    "optimistic-weighted",
+    "optimistic-gvf",
+    "random",
+]
+
+
+def _one(method: str, seed: int, out: str, preset: str, overrides: dict) -> str:
+    import torch
+
+    from sb3_initsets.experiments.accuracy import AccuracyConfig, run_accuracy
+
+    torch.set_num_threads(1)
+    cfg = AccuracyConfig.from_preset(preset, method=method, seed=seed, **overrides)
+    res = run_accuracy(cfg, out, progress=False)
+    return f"{method} seed {seed}: acc {res.overall_accuracy[-1]:.3f} size {res.overall_true_size[-1]:.3f}"
+
+
+def _finished(d: Path, episodes: int) -> bool:
+    f = d / "metrics.json"
+    return f.exists() and json.loads(f.read_text())["episodes_done"] >= episodes
+
+
+def bootstrap_ci(x: np.ndarray, n: int = 10_000, seed: int = 0) -> tuple[float, float]:
+    """95% percentile-bootstrap interval of the mean of ``x`` (resampling seeds)."""
+    rng = np.random.default_rng(seed)
+    means = rng.choice(x, size=(n, len(x)), replace=True).mean(axis=1)
+    lo, hi = np.percentile(means, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def summarise(out: Path, methods: list[str], seeds: list[int]) -> dict:
+    rows, curves = {}, {}
+    for m in methods:
+        acc, size, pred = [], [], []
+        for s in seeds:
+            f = out / f"{m}-seed{s}" / "metrics.json"
+            if not f.exists():
+                continue
+            j = json.loads(f.read_text())
+            acc.append(j["overall_accuracy"])
+            size.append(j["overall_true_size"])
+            pred.append([float(np.mean(p)) for p in j["predicted_size"]])
+        if not acc:
+            continue
+        n_ep = min(map(len, acc))
+        A = np.array([a[:n_ep] for a in acc])
+        S = np.array([a[:n_ep] for a in size])
+        P = np.array([a[:n_ep] for a in pred])
+        curves[m] = (A, S)
+        rows[m] = {
+            "seeds": len(A),
+            "episodes": n_ep,
+            "accuracy": float(A[:, -1].mean()),
+            "accuracy_ci": bootstrap_ci(A[:, -1]),
+            "true_size": float(S[:, -1].mean()),
+            "true_size_ci": bootstrap_ci(S[:, -1]),
+            "predicted_size": float(P[:, -1].mean()),
+            "accuracy_mean_over_sweeps": float(A.mean()),
+            "accuracy_mean_over_sweeps_ci": bootstrap_ci(A.mean(axis=1)),
+            "per_seed_accuracy": A[:, -1].round(4).tolist(),
+            "per_seed_true_size": S[:, -1].round(4).tolist(),
+            "true_size_curve": S.mean(axis=0).round(4).tolist(),
+        }
+    (out / "summary.json").write_text(json.dumps(rows, indent=1))
+    with open(out / "summary.csv", "w") as f:
+        f.write("method,seeds,episodes,accuracy,acc_lo,acc_hi,true_size,size_lo,size_hi\n")
+        for m, r in rows.items():
+            f.write(
+                f"{m},{r['seeds']},{r['episodes']},{r['accuracy']:.4f},{r['accuracy_ci'][0]:.4f},"
+                f"{r['accuracy_ci'][1]:.4f},{r['true_size']:.4f},{r['true_size_ci'][0]:.4f},"
+                f"{r['true_size_ci'][1]:.4f}\n"
+            )
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+        for m, (A, S) in curves.items():
+            x = np.arange(A.shape[1])
+            for ax, Z in zip(axes, (A, S)):
+                lo_hi = np.array([bootstrap_ci(Z[:, t]) for t in x])
+                (line,) = ax.plot(x, Z.mean(axis=0), label=m)
+                ax.fill_between(x, lo_hi[:, 0], lo_hi[:, 1], alpha=0.15, color=line.get_color())
+        axes[0].set_title("initiation accuracy (all options)")
+        axes[1].set_title("true initiation-set size (all options)")
+        for ax in axes:
+            ax.set_xlabel("sweep")
+        axes[0].legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / "curves.png", dpi=110)
+    except ImportError:
+        pass
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="runs/results")
+    p.add_argument("--methods", nargs="+", default=METHODS)
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    p.add_argument("--preset", default="cpu")
+    p.add_argument("--overrides", default="{}", help="JSON AccuracyConfig overrides")
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--summary-only", action="store_true")
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    overrides = json.loads(args.overrides)
+    if not args.summary_only:
+        from sb3_initsets.experiments.accuracy import AccuracyConfig
+
+        episodes = AccuracyConfig.from_preset(args.preset, **overrides).episodes
+        todo = [
+            (m, s)
+            for s in args.seeds
+            for m in args.methods
+            if not _finished(out / f"{m}-seed{s}", episodes)
+        ]
+        print(f"{len(todo)} runs to do", flush=True)
+        with ProcessPoolExecutor(args.jobs) as pool:
+            futs = [
+                pool.submit(_one, m, s, str(out / f"{m}-seed{s}"), args.preset, overrides)
+                for m, s in todo
+            ]
+            for f in as_completed(futs):
+                print(f.result(), flush=True)
+    rows = summarise(out, args.methods, args.seeds)
+    for m, r in rows.items():
+        print(
+            f"{m:20s} n={r['seeds']} acc {r['accuracy']:.3f} [{r['accuracy_ci'][0]:.3f}, "
+            f"{r['accuracy_ci'][1]:.3f}]  size {r['true_size']:.3f} [{r['true_size_ci'][0]:.3f}, "
+            f"{r['true_size_ci'][1]:.3f}]"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

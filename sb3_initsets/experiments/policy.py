@@ -179,17 +179,31 @@ class GoalPolicy:
             self.model._on_step()  # target-network schedule
         return float(self.model.logger.name_to_value.get("train/loss", np.nan))
 
+    # -- persistence (pickle-free: sb3_initsets.common.sb3_state) ---------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """The resumable state: networks, optimizer, counters, replay and this driver's RNG."""
+        from sb3_initsets.common.sb3_state import off_policy_state
+
+        return {"model": off_policy_state(self.model), "rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict` into a GoalPolicy built with the same settings."""
+        from sb3_initsets.common.sb3_state import load_off_policy_state
+
+        load_off_policy_state(self.model, state["model"])
+        self.rng.bit_generator.state = state["rng"]
+
     def save(self, path: str) -> None:
-        self.model.save(path)
-        self.model.save_replay_buffer(path + ".replay")
+        """Write :meth:`state_dict` to ``path`` (an initsets file: no pickle)."""
+        from sb3_initsets.common.serialization import save
+
+        save(path, self.state_dict(), kind="sb3_initsets.GoalPolicy")
 
     def load_state(self, path: str) -> None:
-        cls = type(self.model)
-        loaded = cls.load(path, env=self.model.get_env(), device=self.model.device)
-        loaded.load_replay_buffer(path + ".replay")
-        loaded.set_logger(configure(None, [""]))
-        loaded._n_calls = self.model._n_calls
-        self.model = loaded
+        """Restore a file written by :meth:`save` into this (identically built) GoalPolicy."""
+        from sb3_initsets.common.serialization import load
+
+        self.load_state_dict(load(path, kind="sb3_initsets.GoalPolicy"))
 
 
 class _SpacesEnv(gym.Env):

@@ -41,6 +41,7 @@ from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_initsets.common.serialization import load, save
 from sb3_initsets.learners.classifiers import InitiationClassifier
 from sb3_initsets.learners.ivf import IVF
 
@@ -329,7 +330,7 @@ class InitiationClassifierCallback(_OptionCallback):
         self._setup_spaces()
         if not self.classifiers:
             if self.save_path and self.resume and os.path.exists(self.save_path):
-                st = th.load(self.save_path, map_location=self.model.device, weights_only=False)
+                st = load(self.save_path, kind=_CLASSIFIERS_KIND)
                 self.classifiers = [
                     InitiationClassifier.from_state_dict(c, device=self.model.device)
                     for c in st["classifiers"]
@@ -417,10 +418,14 @@ class InitiationClassifierCallback(_OptionCallback):
         d = os.path.dirname(os.fspath(path))
         if d:
             os.makedirs(d, exist_ok=True)
-        th.save(
+        save(
+            path,
             {
                 "classifiers": [c.state_dict() for c in self.classifiers],
                 "n_rollouts": self.n_rollouts,
             },
-            path,
+            kind=_CLASSIFIERS_KIND,
         )
+
+
+_CLASSIFIERS_KIND = "sb3_initsets.InitiationClassifierCallback"

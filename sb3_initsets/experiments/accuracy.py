@@ -13,9 +13,9 @@ forward per step for all of them.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
-import pickle
 import random
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
@@ -29,6 +29,7 @@ import torch as th
 import gym_options  # noqa: F401  (registers the envs)
 from gym_options.domain import find_domain
 from gym_options.errors import suggest
+from sb3_initsets.common.rundir import RunDir, RunMismatchError
 from sb3_initsets.experiments.policy import GoalPolicy
 from sb3_initsets.experiments.rollouts import BatchRollouts, Trajectory
 
@@ -51,6 +52,20 @@ METHODS = (
     "random",
     "always",
 )
+
+
+# the smallest allowed value of each integer setting
+_MINIMA = {
+    "episodes": 1,
+    "seed": 0,
+    "n_envs": 0,
+    "torch_threads": 1,
+    "epsilon_decay_episodes": 0,
+    "policy_updates": 0,
+    "ivf_updates": 0,
+    "her_k": 0,
+    "checkpoint_every": 0,
+}
 
 
 @dataclass
@@ -107,8 +122,18 @@ class AccuracyConfig:
             raise ValueError(
                 f"Unknown method {self.method!r}; choose from {list(METHODS)}.{suggest(self.method, METHODS)}"
             )
-        if self.episodes < 1:
-            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+        for name, lo in _MINIMA.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+        for name in ("epsilon_start", "epsilon_end"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {v!r}")
+        if self.gestation is not None and self.gestation < 0:
+            raise ValueError(f"gestation must be >= 0 or None, got {self.gestation!r}")
+        if self.agent not in ("dqn", "rainbow"):
+            raise ValueError(f"agent must be 'dqn' or 'rainbow', got {self.agent!r}")
         if self.env_id not in gym.registry:
             raise ValueError(
                 f"Unknown env id {self.env_id!r}.{suggest(self.env_id, list(gym.registry))}"
@@ -161,6 +186,12 @@ class RandomGuess:
     def update(self, policy=None, *, n_updates=None) -> dict[str, float]:
         return {}
 
+    def state_dict(self) -> dict[str, Any]:
+        return {"rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, st: dict[str, Any]) -> None:
+        self.rng.bit_generator.state = st["rng"]
+
 
 class AlwaysInitiate(RandomGuess):
     """Every option is available everywhere (no initiation learning): all rollouts train the policy."""
@@ -203,6 +234,9 @@ class AccuracyResult:
     X: np.ndarray
     Y: np.ndarray
     out_dir: Path | None = None
+    checkpoint_bytes: int | None = None
+    """Size of the last checkpoint this call wrote (None: none written)."""
+    checkpoint_seconds: float | None = None
 
     @property
     def accuracy(self) -> np.ndarray:
@@ -276,28 +310,32 @@ def run_accuracy(
 
     Args:
         cfg: the settings.
-        out_dir: where ``metrics.csv``, ``metrics.json``, ``config.json``, ``decisions.npz``,
-            the plots and a checkpoint go. With ``resume`` an interrupted run continues from its
-            last finished episode.
+        out_dir: a :class:`~sb3_initsets.common.rundir.RunDir`: ``metrics.csv``,
+            ``metrics.json``, ``config.json``, the plots and ``checkpoint/`` go there. With
+            ``resume`` an interrupted run continues from its last checkpoint; a checkpoint of
+            other settings is refused (:class:`~sb3_initsets.common.rundir.RunMismatchError`).
         learner: inject an initiation learner (default: built from ``cfg.method``).
         policy_act: inject a policy ``(obs_batch, episode) -> actions`` instead of training one
             (tests use a known controller; nothing is then trained).
     """
+    # validation first, cheapest first: nothing expensive is built for a run that cannot go
+    if policy_act is None:
+        check_env_id(cfg.env_id)
+    out = Path(out_dir) if out_dir is not None else None
+    run = _open_run(cfg, out, resume) if out is not None else None
     make_domain = lambda: find_domain(gym.make(cfg.env_id, **cfg.env_kwargs))  # noqa: E731
+    before = _rss_bytes()
     probe = gym_options.OptionExecution(make_domain())
+    env_bytes = max(_rss_bytes() - before, 1 << 20)
     domain = probe.domain
-    if not domain.start_states:
-        raise ValueError(
-            f"{cfg.env_id} has no start states S0: the accuracy experiment resets to each of them"
-        )
+    check_domain(cfg, probe, needs_policy=policy_act is None)
     n0, n_opt = len(domain.start_states), len(domain.options)
     pairs = _pairs(n0, n_opt)
-    n_envs = cfg.n_envs or len(pairs)
-    out = Path(out_dir) if out_dir is not None else None
-
+    n_envs = fit_n_envs(cfg, min(cfg.n_envs or len(pairs), len(pairs)), env_bytes)
+    checkpointing = run is not None and cfg.checkpoint_every > 0
     _seed_everything(cfg.seed)
     th.set_num_threads(cfg.torch_threads)
-    rollouts = BatchRollouts(make_domain, min(n_envs, len(pairs)))
+    rollouts = BatchRollouts(make_domain, n_envs)
     learner = learner if learner is not None else make_learner(cfg, probe)
     policy: GoalPolicy | None = None
     if policy_act is None:
@@ -313,10 +351,15 @@ def run_accuracy(
     X = np.zeros((cfg.episodes, n0, n_opt), dtype=bool)
     Y = np.zeros((cfg.episodes, n0, n_opt), dtype=bool)
     start_ep = 0
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        start_ep = _maybe_resume(out, cfg, X, Y, learner, policy) if resume else 0
-        (out / "config.json").write_text(json.dumps(asdict(cfg), indent=2))
+    if run is not None:
+        if checkpointing and not hasattr(learner, "state_dict"):
+            raise TypeError(
+                f"the learner {type(learner).__name__} has no state_dict()/load_state_dict(), "
+                "so it cannot be checkpointed: give it those, or set checkpoint_every=0"
+            )
+        if run.resume_step() is not None:
+            start_ep = _resume(run, X, Y, learner, policy)
+        run.write_config()
 
     start_obs = rollouts.start_observations(pairs)
     start_keys = rollouts.start_keys(pairs)
@@ -360,18 +403,19 @@ def run_accuracy(
             if loss is not None:
                 stats["policy_loss"] = loss
         stats.update(learner.update(policy=greedy, n_updates=cfg.ivf_updates) or {})
-        if out is not None:
-            if cfg.checkpoint_every and (
-                (ep + 1) % cfg.checkpoint_every == 0 or ep + 1 == cfg.episodes
-            ):
-                _checkpoint(out, ep, X, Y, learner, policy)
-            _write_metrics(out, AccuracyResult(cfg, domain.option_names, X[: ep + 1], Y[: ep + 1]))
+        if run is not None:
+            if checkpointing and ((ep + 1) % cfg.checkpoint_every == 0 or ep + 1 == cfg.episodes):
+                _checkpoint(run, ep, X, Y, learner, policy)
+                stats["checkpoint_mb"] = (run.last_size or 0) / 1e6
+            _write_metrics(run, AccuracyResult(cfg, domain.option_names, X[: ep + 1], Y[: ep + 1]))
         if hasattr(bar, "set_postfix"):
             bar.set_postfix(acc=f"{(x == y).mean():.3f}", size=f"{y.mean():.3f}")
 
     result = AccuracyResult(cfg, domain.option_names, X, Y, out)
-    if out is not None:
-        _write_metrics(out, result)
+    if run is not None:
+        result.checkpoint_bytes, result.checkpoint_seconds = run.last_size, run.last_write_s
+    if run is not None:
+        _write_metrics(run, result)
         try:
             from sb3_initsets.experiments.plots import plot_run
 
@@ -391,12 +435,14 @@ def _progress(it, enabled: bool, desc: str):
     return tqdm(it, desc=desc, unit="episode", initial=it.start, total=it.stop)
 
 
-def _write_metrics(out: Path, result: AccuracyResult) -> None:
+def _write_metrics(run: RunDir, result: AccuracyResult) -> None:
+    """metrics.csv and metrics.json, each replaced atomically."""
     rows = result.rows()
-    with open(out / "metrics.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    run.write_text("metrics.csv", buf.getvalue())
     summary = {
         "config": asdict(result.config),
         "options": result.option_names,
@@ -407,54 +453,166 @@ def _write_metrics(out: Path, result: AccuracyResult) -> None:
         "overall_accuracy": (result.X == result.Y).mean(axis=(1, 2)).tolist(),
         "overall_true_size": result.Y.mean(axis=(1, 2)).tolist(),
     }
-    (out / "metrics.json").write_text(json.dumps(summary, indent=1))
+    run.write_json("metrics.json", summary)
 
 
-def _checkpoint(out: Path, ep: int, X, Y, learner, policy: GoalPolicy | None) -> None:
-    ck = out / "checkpoint"
-    ck.mkdir(exist_ok=True)
-    tmp = ck / "state.tmp"
+# -- validation, checkpoints and resumption ------------------------------------------------
+CONTINUOUS_HINT = (
+    "continuous-action domains (InitSet-Door-v0, InitSet-Lever-v0, InitSet-Slide-v0, "
+    "InitSet-AntMediumMaze-v0) are run by the manipulation experiment (docs/manipulation.md)"
+)
+
+# settings that may change when a run is continued: they do not change its results
+RESUMABLE_CHANGES = ("episodes", "checkpoint_every", "n_envs")
+
+
+# entry-point modules of domains with continuous actions: refused from the registry alone
+# (building one robosuite env takes seconds); other domains are checked on one instance
+_CONTINUOUS_MODULES = ("gym_options.domains.manipulation", "gym_options.domains.ant_maze")
+
+
+def check_env_id(env_id: str) -> None:
+    """Refuse an env id this experiment cannot run, from its registry entry (no env is built).
+
+    Raises:
+        ValueError: unknown id. TypeError: a known continuous-action domain.
+    """
+    if env_id not in gym.registry:
+        raise ValueError(f"Unknown env id {env_id!r}.{suggest(env_id, list(gym.registry))}")
+    ep = gym.registry[env_id].entry_point
+    module = ep.split(":")[0] if isinstance(ep, str) else getattr(ep, "__module__", "")
+    if module.startswith(_CONTINUOUS_MODULES):
+        raise TypeError(
+            f"the accuracy experiment trains a DQN option policy, which needs Discrete actions; "
+            f"{env_id} has continuous actions. {CONTINUOUS_HINT}"
+        )
+
+
+def _rss_bytes() -> int:
+    """This process's resident memory (0 where /proc is missing: the check is then skipped)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+def _available_bytes() -> int | None:
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def fit_n_envs(cfg: AccuracyConfig, n_envs: int, env_bytes: int) -> int:
+    """``n_envs``, shrunk (with a warning) so the envs fit in 70% of the available memory.
+
+    ``env_bytes`` is the memory one env instance took when it was built (an overestimate:
+    it includes the modules its first build imported).
+
+    Raises:
+        MemoryError: not even one more env fits.
+    """
+    avail = _available_bytes()
+    if avail is None or env_bytes * n_envs <= 0.7 * avail:
+        return n_envs
+    fit = int(0.7 * avail // env_bytes)
+    if fit < 1:
+        raise MemoryError(
+            f"one {cfg.env_id} env took {env_bytes / 1e6:.0f} MB and only "
+            f"{avail / 1e6:.0f} MB are available: free memory and rerun"
+        )
+    import warnings
+
+    warnings.warn(
+        f"--n-envs {n_envs}: {n_envs} {cfg.env_id} envs of about {env_bytes / 1e6:.0f} MB each "
+        f"would not fit in the {avail / 1e6:.0f} MB available; stepping {fit} at a time "
+        "instead (the results are the same, only slower)",
+        stacklevel=2,
+    )
+    return fit
+
+
+def check_domain(cfg: AccuracyConfig, probe: gym.Env, *, needs_policy: bool = True) -> None:
+    """Refuse, from one env instance, a domain this experiment cannot run (before building more).
+
+    Raises:
+        ValueError: no start states. TypeError: not a Discrete action space.
+    """
+    domain = find_domain(probe)
+    if not domain.start_states:
+        raise ValueError(
+            f"{cfg.env_id} has no start states S0: the accuracy experiment resets to each of them"
+        )
+    if needs_policy and not isinstance(probe.action_space, gym.spaces.Discrete):
+        raise TypeError(
+            f"the accuracy experiment trains a DQN option policy, which needs a Discrete action "
+            f"space; {cfg.env_id} has {probe.action_space}. {CONTINUOUS_HINT}"
+        )
+
+
+def _open_run(cfg: AccuracyConfig, out: Path, resume: bool) -> RunDir:
+    """Open the run directory; refuse a checkpoint of other settings, or more episodes held."""
+    run = RunDir(
+        out,
+        asdict(cfg),
+        kind="accuracy",
+        resume=resume,
+        extendable=RESUMABLE_CHANGES,
+        resume_hint="--no-resume (resume=False)",
+        out_hint="another --out",
+    )
+    if not resume:
+        return run
+    held = run.resume_step()
+    held = 0 if held is None else held + 1
+    m = out / "metrics.json"
+    if m.exists():
+        try:
+            held = max(held, int(json.loads(m.read_text())["episodes_done"]))
+        except (ValueError, KeyError, TypeError):
+            pass  # an unreadable metrics file is rewritten from the checkpoint
+    if cfg.episodes < held:
+        raise RunMismatchError(
+            f"{out} holds {held} finished episodes, more than the {cfg.episodes} asked for; "
+            f"its files are left as they are. Continue it with --episodes {held} or more, read "
+            f"it with `initsets compare {out}`, or start over with --no-resume"
+        )
+    return run
+
+
+def _checkpoint(run: RunDir, ep: int, X, Y, learner, policy: GoalPolicy | None) -> int:
+    """One checkpoint: decisions, global RNGs, the learner and the option policy."""
     state = {
         "episode": ep,
-        "rng": (random.getstate(), np.random.get_state(), th.get_rng_state()),  # noqa: NPY002
-        "policy_rng": policy.rng if policy is not None else None,
-        "policy_n_calls": policy.model._n_calls if policy is not None else None,
+        "rng": {
+            "random": random.getstate(),
+            "numpy": np.random.get_state(),  # noqa: NPY002
+            "torch": th.get_rng_state(),
+        },
+        "X": X[: ep + 1],
+        "Y": Y[: ep + 1],
     }
-    th.save({"learner": learner}, ck / "learner.pt.tmp")
+    parts: dict[str, Any] = {"state": state, "learner": learner.state_dict()}
     if policy is not None:
-        policy.save(str(ck / "policy"))
-    with open(tmp, "wb") as f:
-        pickle.dump(state, f)
-    np.savez_compressed(ck / "decisions.npz", X=X[: ep + 1], Y=Y[: ep + 1])
-    os.replace(ck / "learner.pt.tmp", ck / "learner.pt")
-    os.replace(tmp, ck / "state.pkl")  # written last: marks the episode as finished
+        parts["policy"] = policy.state_dict()
+    return run.write_checkpoint(ep + 1, parts)
 
 
-def _maybe_resume(out: Path, cfg: AccuracyConfig, X, Y, learner, policy: GoalPolicy | None) -> int:
-    ck = out / "checkpoint"
-    if not (ck / "state.pkl").exists():
-        return 0
-    old = AccuracyConfig.from_dict(json.loads((out / "config.json").read_text()))
-    a, b = asdict(old), asdict(cfg)
-    a.pop("episodes"), b.pop("episodes")
-    if a != b:
-        diff = {k: (a[k], b[k]) for k in a if a[k] != b[k]}
-        raise ValueError(
-            f"{out} holds a run with other settings {diff}; use another --out or delete it"
-        )
-    with open(ck / "state.pkl", "rb") as f:
-        state = pickle.load(f)
-    done = state["episode"] + 1
-    dec = np.load(ck / "decisions.npz")
-    n = min(done, len(X))
-    X[:n], Y[:n] = dec["X"][:n], dec["Y"][:n]
-    saved = th.load(ck / "learner.pt", weights_only=False)["learner"]
-    learner.__dict__.update(saved.__dict__)
+def _resume(run: RunDir, X, Y, learner, policy: GoalPolicy | None) -> int:
+    """Restore the checkpoint into the freshly built components; returns episodes done."""
+    parts = run.read_checkpoint()
+    state = parts["state"]
+    done = int(state["episode"]) + 1
+    X[:done], Y[:done] = state["X"][:done], state["Y"][:done]
+    learner.load_state_dict(parts["learner"])
     if policy is not None:
-        policy.load_state(str(ck / "policy"))
-        policy.rng = state["policy_rng"]
-        policy.model._n_calls = state["policy_n_calls"]
-    random.setstate(state["rng"][0])
-    np.random.set_state(state["rng"][1])  # noqa: NPY002
-    th.set_rng_state(state["rng"][2])
+        policy.load_state_dict(parts["policy"])
+    random.setstate(state["rng"]["random"])
+    np.random.set_state(state["rng"]["numpy"])  # noqa: NPY002
+    th.set_rng_state(state["rng"]["torch"])
     return done

@@ -36,6 +36,7 @@ import torch
 import torch.nn.functional as F
 from gymnasium import spaces
 
+from sb3_initsets.common.serialization import load, save
 from sb3_initsets.learners.networks import SINGLE, GoalValueNet, as_obs_dict, obs_keys
 
 __all__ = [
@@ -383,12 +384,14 @@ class InitiationClassifier:
         return clf
 
     def save(self, path: str | os.PathLike) -> None:
-        torch.save(self.state_dict(), path)
+        """Save the classifier and its example buffers to ``path`` (an initsets file: no pickle)."""
+        save(path, self.state_dict(), kind="sb3_initsets.InitiationClassifier")
 
     @classmethod
     def load(
         cls, path: str | os.PathLike, *, device: str | torch.device = "cpu"
     ) -> InitiationClassifier:
+        """Rebuild a classifier saved with :meth:`save` (never unpickles)."""
         return cls.from_state_dict(
-            torch.load(path, map_location=device, weights_only=False), device=device
+            load(path, kind="sb3_initsets.InitiationClassifier"), device=device
         )

@@ -34,6 +34,7 @@ import torch
 import torch.nn.functional as F
 from gymnasium import spaces
 
+from sb3_initsets.common.serialization import load, save
 from sb3_initsets.common.sum_tree import SumTree
 from sb3_initsets.learners.networks import SINGLE, GoalValueNet, as_obs_dict, obs_keys
 
@@ -532,8 +533,11 @@ class IVF:
         return ivf
 
     def save(self, path: str | os.PathLike, *, include_replay: bool = True) -> None:
-        """Save networks, optimizer, counters, RNG and (by default) the replay to ``path``."""
-        torch.save(self.state_dict(include_replay=include_replay), path)
+        """Save networks, optimizer, counters, RNG and (by default) the replay to ``path``.
+
+        The file is an initsets file (:mod:`sb3_initsets.common.serialization`): no pickle.
+        """
+        save(path, self.state_dict(include_replay=include_replay), kind="sb3_initsets.IVF")
 
     @classmethod
     def load(
@@ -543,8 +547,12 @@ class IVF:
         device: str | torch.device = "cpu",
         policy: OptionPolicyFn | None = None,
     ) -> IVF:
-        """Rebuild an IVF saved with :meth:`save`; its predictions match the saved one exactly."""
-        state = torch.load(path, map_location=device, weights_only=False)
+        """Rebuild an IVF saved with :meth:`save`; its predictions match the saved one exactly.
+
+        Never unpickles; files of earlier releases are refused with the command that converts
+        them (``initsets convert PATH --trust``).
+        """
+        state = load(path, kind="sb3_initsets.IVF")
         return cls.from_state_dict(state, device=device, policy=policy)
 
 

@@ -25,6 +25,7 @@ import torch
 from gymnasium import spaces
 
 from gym_options.errors import suggest
+from sb3_initsets.common.serialization import SerializationError, load, registered_name, save
 from sb3_initsets.learners.classifiers import InitiationClassifier
 from sb3_initsets.learners.decision import InitiationDecision
 from sb3_initsets.learners.ivf import IVF, OptionPolicyFn
@@ -331,43 +332,68 @@ class InitiationLearner:
             out["classifier_accuracy"] = float(np.mean([r["accuracy"] for r in fits]))
         return out
 
-    # -- persistence ---------------------------------------------------------------------
-    def save(self, path: str | os.PathLike) -> None:
-        """Save the whole learner (networks, replays, example buffers, counts, RNG)."""
+    # -- persistence (pickle-free: sb3_initsets.common.serialization) -----------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Everything :meth:`from_state_dict` needs (networks, replays, examples, counts, RNG).
+
+        A custom ``key_fn`` is stored by the name it was registered under
+        (:func:`sb3_initsets.common.serialization.register`).
+        """
         cfg = dict(self._config)
         if self.optimism.key_fn is not default_key:
-            cfg["key_fn"] = self.optimism.key_fn  # must be picklable
-        torch.save(
-            {
-                "format": "sb3_initsets.InitiationLearner/1",
-                "config": cfg,
-                "ivf": None if self.ivf is None else self.ivf.state_dict(),
-                "classifiers": [c.state_dict() for c in self.classifiers],
-                "counts": self.optimism.counts.state_dict(),
-                "decision": self.decision.state_dict(),
-                "rng": self.rng.bit_generator.state,
-                "pending": self._pending,
-                "n_rollouts": self.n_rollouts,
-            },
-            path,
-        )
+            if registered_name(self.optimism.key_fn) is None:
+                raise SerializationError(
+                    f"key_fn {self.optimism.key_fn!r} cannot be saved: register it first with "
+                    "sb3_initsets.common.serialization.register('my.key_fn', fn)"
+                )
+            cfg["key_fn"] = self.optimism.key_fn
+        return {
+            "format": "sb3_initsets.InitiationLearner/1",
+            "config": cfg,
+            "ivf": None if self.ivf is None else self.ivf.state_dict(),
+            "classifiers": [c.state_dict() for c in self.classifiers],
+            "counts": self.optimism.counts.state_dict(),
+            "decision": self.decision.state_dict(),
+            "rng": self.rng.bit_generator.state,
+            "pending": self._pending,
+            "n_rollouts": self.n_rollouts,
+        }
+
+    @classmethod
+    def from_state_dict(
+        cls, st: dict[str, Any], *, device: str | torch.device = "cpu"
+    ) -> InitiationLearner:
+        """Rebuild a learner from :meth:`state_dict`."""
+        if not isinstance(st, dict) or st.get("format") != "sb3_initsets.InitiationLearner/1":
+            raise ValueError("not an InitiationLearner state")
+        config = dict(st["config"])
+        method = config.pop("method")
+        learner = cls(method, **config)
+        learner.load_state_dict(st, device=device)
+        return learner
+
+    def load_state_dict(self, st: dict[str, Any], *, device: str | torch.device = "cpu") -> None:
+        """Restore :meth:`state_dict` into this learner (built with the same settings)."""
+        if self.ivf is not None or st["ivf"] is not None:
+            self.ivf = IVF.from_state_dict(st["ivf"], device=device)
+        self.classifiers = [
+            InitiationClassifier.from_state_dict(c, device=device) for c in st["classifiers"]
+        ]
+        self.optimism.counts.load_state_dict(st["counts"])
+        self.decision.load_state_dict(st["decision"])
+        self.rng.bit_generator.state = st["rng"]
+        self._pending, self.n_rollouts = int(st["pending"]), int(st["n_rollouts"])
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Save the whole learner to ``path`` (an initsets file: no pickle)."""
+        save(path, self.state_dict(), kind=_KIND)
 
     @classmethod
     def load(
         cls, path: str | os.PathLike, *, device: str | torch.device = "cpu"
     ) -> InitiationLearner:
-        st = torch.load(path, map_location=device, weights_only=False)
-        if not isinstance(st, dict) or st.get("format") != "sb3_initsets.InitiationLearner/1":
-            raise ValueError(f"{os.fspath(path)!r} is not a saved InitiationLearner")
-        method = st["config"].pop("method")
-        learner = cls(method, **st["config"])
-        if st["ivf"] is not None:
-            learner.ivf = IVF.from_state_dict(st["ivf"], device=device)
-        learner.classifiers = [
-            InitiationClassifier.from_state_dict(c, device=device) for c in st["classifiers"]
-        ]
-        learner.optimism.counts.load_state_dict(st["counts"])
-        learner.decision.load_state_dict(st["decision"])
-        learner.rng.bit_generator.state = st["rng"]
-        learner._pending, learner.n_rollouts = int(st["pending"]), int(st["n_rollouts"])
-        return learner
+        """Rebuild a learner saved with :meth:`save` (never unpickles)."""
+        return cls.from_state_dict(load(path, kind=_KIND), device=device)
+
+
+_KIND = "sb3_initsets.InitiationLearner"

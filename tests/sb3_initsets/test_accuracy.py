@@ -12,6 +12,7 @@ import pytest
 
 from gym_options import Option, OptionsEnv
 from sb3_initsets.cli import main as cli_main
+from sb3_initsets.common.rundir import RunMismatchError
 from sb3_initsets.experiments.accuracy import AccuracyConfig, run_accuracy
 from sb3_initsets.experiments.rollouts import BatchRollouts
 
@@ -138,7 +139,8 @@ def test_same_seed_same_csv_and_resume(tmp_path) -> None:
     assert (tmp_path / "c" / "metrics.csv").read_text() == a
     assert len(res.X) == 2
     with pytest.raises(
-        ValueError, match=re.escape("holds a run with other settings {'seed': (3, 4)}")
+        RunMismatchError,
+        match=re.escape("holds a checkpoint of a run with other settings (seed: 3 there, 4 now)"),
     ):
         run_accuracy(
             AccuracyConfig(env_id=ENV, method="weighted", seed=4, **TINY),

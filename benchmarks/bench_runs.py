@@ -150,52 +150,72 @@ DOMAINS = {
 }
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--baseline", default="314df00~1", help="git ref of the 'before' tree")
-    p.add_argument("--reps", type=int, default=2, help="interleaved runs per tree")
-    p.add_argument("--episodes", type=int, default=4)
-    p.add_argument("--montezuma", action="store_true", help="also Montezuma (slow envs)")
-    p.add_argument("--skip-episodes", action="store_true")
-    args = p.parse_args()
-    base = export(args.baseline)
-    trees = {"before": base, "after": ROOT}
-    print(f"baseline {args.baseline} exported to {base}; this tree: {ROOT}")
-
+def ivf_report() -> None:
     r = ivf_save_load()
     print(
         f"IVF, 1e5-transition replay: save {r['old_save']:.3f} s -> {r['new_save']:.3f} s "
         f"({r['new_save'] / r['old_save']:.2f}x), load {r['old_load']:.3f} s -> "
         f"{r['new_load']:.3f} s ({r['new_load'] / r['old_load']:.2f}x), file "
-        f"{r['old_bytes'] / 1e6:.1f} MB -> {r['new_bytes'] / 1e6:.1f} MB"
+        f"{r['old_bytes'] / 1e6:.1f} MB -> {r['new_bytes'] / 1e6:.1f} MB",
+        flush=True,
     )
-    if not args.skip_episodes:
-        per: dict[str, list[float]] = {"before": [], "after": []}
-        for _ in range(args.reps):
-            for name, tree in trees.items():
-                res = worker(
-                    tree, "InitSet-FourRooms-Symbolic-v0", args.episodes, SYMBOLIC_KW, False
-                )
-                per[name].append(res["per_episode_s"])
-                print(f"  {name}: per-episode {res['per_episode_s']:.2f} s")
-        b, a = statistics.median(per["before"]), statistics.median(per["after"])
-        print(
-            f"FourRooms symbolic accuracy run ({SYMBOLIC_KW}, checkpoint every episode): "
-            f"per-episode {b:.2f} s -> {a:.2f} s ({a / b:.3f}x)"
-        )
-    domains = [d for d in DOMAINS if args.montezuma or "Montezuma" not in d]
-    for env in domains:
-        row = {}
+
+
+def episodes(trees: dict[str, Path], reps: int, n_episodes: int, n_envs: int) -> None:
+    kw = {**SYMBOLIC_KW, "n_envs": n_envs}
+    per: dict[str, list[float]] = {"before": [], "after": []}
+    for _ in range(reps):
         for name, tree in trees.items():
-            row[name] = worker(tree, env, 1, DOMAINS[env], resume=True)
+            res = worker(tree, "InitSet-FourRooms-Symbolic-v0", n_episodes, kw, False)
+            per[name].append(res["per_episode_s"])
+            print(f"  {name}: per-episode {res['per_episode_s']:.2f} s", flush=True)
+    b, a = statistics.median(per["before"]), statistics.median(per["after"])
+    print(
+        f"FourRooms symbolic accuracy run ({kw}, checkpoint every episode): "
+        f"per-episode {b:.2f} s -> {a:.2f} s ({a / b:.3f}x)",
+        flush=True,
+    )
+
+
+def checkpoints(trees: dict[str, Path], montezuma: bool) -> None:
+    for env in [d for d in DOMAINS if montezuma or "Montezuma" not in d]:
+        row = {
+            name: worker(tree, env, 1, DOMAINS[env], resume=True) for name, tree in trees.items()
+        }
         b, a = row["before"], row["after"]
         print(
             f"{env}: checkpoint write {b['checkpoint_s']:.2f} s -> {a['checkpoint_s']:.2f} s "
             f"({a['checkpoint_s'] / b['checkpoint_s']:.2f}x), size "
             f"{b['checkpoint_bytes'] / 1e6:.1f} MB -> {a['checkpoint_bytes'] / 1e6:.1f} MB, "
             f"resume {b['resume_s']:.2f} s -> {a['resume_s']:.2f} s "
-            f"({a['resume_s'] / b['resume_s']:.2f}x)"
+            f"({a['resume_s'] / b['resume_s']:.2f}x)",
+            flush=True,
         )
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--baseline", default="314df00~1", help="git ref of the 'before' tree")
+    p.add_argument("--reps", type=int, default=2, help="interleaved runs per tree")
+    p.add_argument("--episodes", type=int, default=4)
+    p.add_argument("--n-envs", type=int, default=256, help="lockstep rollouts of the episode run")
+    p.add_argument("--montezuma", action="store_true", help="also Montezuma (slow envs)")
+    p.add_argument(
+        "--parts",
+        nargs="+",
+        choices=["ivf", "episodes", "checkpoints"],
+        default=["ivf", "episodes", "checkpoints"],
+    )
+    args = p.parse_args()
+    base = export(args.baseline)
+    trees = {"before": base, "after": ROOT}
+    print(f"baseline {args.baseline} exported to {base}; this tree: {ROOT}", flush=True)
+    if "ivf" in args.parts:
+        ivf_report()
+    if "episodes" in args.parts:
+        episodes(trees, args.reps, args.episodes, args.n_envs)
+    if "checkpoints" in args.parts:
+        checkpoints(trees, args.montezuma)
 
 
 if __name__ == "__main__":

@@ -261,6 +261,12 @@ class RunDir:
             ):
                 p.unlink(missing_ok=True)  # an earlier release's layout, replaced by this one
 
+    def discard_checkpoint(self) -> None:
+        """Remove the checkpoint (a run started over without checkpoints must not leave one)."""
+        if self.ck_root.exists():
+            shutil.rmtree(self.ck_root)
+        self._meta = None
+
     def write_text(self, name: str, text: str) -> None:
         """Write a result file atomically (readers never see half of it)."""
         data = text.encode()

@@ -567,9 +567,10 @@ def _open_run(cfg: AccuracyConfig, out: Path, resume: bool) -> RunDir:
         out_hint="another --out",
     )
     if not resume:
+        if cfg.checkpoint_every == 0:
+            run.discard_checkpoint()  # it would disagree with the files this run writes
         return run
-    held = run.resume_step()
-    held = 0 if held is None else held + 1
+    held = run.resume_step() or 0  # a checkpoint's step is the episodes it holds
     m = out / "metrics.json"
     if m.exists():
         try:

@@ -135,7 +135,7 @@ def test_n_envs_shrinks_to_fit_memory(monkeypatch) -> None:
     monkeypatch.setattr(A, "_available_bytes", lambda: 1000 * 2**20)
     cfg = AccuracyConfig(env_id=ENV)
     with pytest.warns(UserWarning, match="would not fit in the 1049 MB available; stepping 7"):
-        assert A.fit_n_envs(cfg, 256, 100 * 2**20) == 7
+        assert A.fit_n_envs(cfg, 256, 90 * 2**20) == 7  # 0.7 * 1000 / 90 = 7.8
     with pytest.raises(MemoryError, match="took 2097 MB and only 1049 MB are available"):
         A.fit_n_envs(cfg, 4, 2000 * 2**20)
     assert A.fit_n_envs(cfg, 4, 2**20) == 4

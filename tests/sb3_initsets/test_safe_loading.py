@@ -43,9 +43,9 @@ def _payload(path, marker, state=None) -> None:
     torch.save({"x": Evil(str(marker)), **(state or {})}, path)
 
 
-def _npy_payload(path, marker) -> None:
+def _npy_payload(path, marker, kind) -> None:
     """An initsets header whose array member is an object array (a pickle inside .npy)."""
-    S.save(path, {"a": np.zeros(3)}, kind="sb3_initsets.IVF")
+    S.save(path, {"a": np.zeros(3)}, kind=kind or "test")
     arr = np.empty(1, dtype=object)
     arr[0] = Evil(str(marker))
     with zipfile.ZipFile(path) as z:
@@ -90,22 +90,26 @@ def _loaders(view):
     }
 
 
-LOADERS = [
-    "IVF.load",
-    "InitiationClassifier.load",
-    "InitiationLearner.load",
-    "IVFCallback(save_path)",
-    "InitiationClassifierCallback(save_path)",
-    "GoalPolicy.load_state",
-    "serialization.load",
-]
+# each loader and the kind of file it reads
+LOADERS = {
+    "IVF.load": "sb3_initsets.IVF",
+    "InitiationClassifier.load": "sb3_initsets.InitiationClassifier",
+    "InitiationLearner.load": "sb3_initsets.InitiationLearner",
+    "IVFCallback(save_path)": "sb3_initsets.IVF",
+    "InitiationClassifierCallback(save_path)": "sb3_initsets.InitiationClassifierCallback",
+    "GoalPolicy.load_state": "sb3_initsets.GoalPolicy",
+    "serialization.load": None,
+}
 
 
 @pytest.mark.parametrize("loader", LOADERS)
 @pytest.mark.parametrize("payload", ["torch.save", "npy-object"])
 def test_payload_is_refused_and_never_runs(tmp_path, view, loader: str, payload: str) -> None:
     path, marker = tmp_path / "shared.pt", tmp_path / "marker"
-    (_payload if payload == "torch.save" else _npy_payload)(path, marker)
+    if payload == "torch.save":
+        _payload(path, marker)
+    else:
+        _npy_payload(path, marker, LOADERS[loader])
     with pytest.raises(S.SerializationError, match=re.escape(str(path))) as e:
         _loaders(view)[loader](path)
     assert not marker.exists()
@@ -177,6 +181,7 @@ def test_convert_needs_trust_and_then_loads_safely(tmp_path, view) -> None:
 def test_saved_files_hold_no_pickle(tmp_path, view) -> None:
     L = InitiationLearner(
         "weighted",
+        optimistic=False,
         n_options=2,
         observation_space=view.observation_space["observation"],
         goal_space=view.unwrapped.goal_space,

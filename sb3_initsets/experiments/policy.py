@@ -392,16 +392,37 @@ class GoalPolicy:
         self.rng.bit_generator.state = c["rng"]
         self.model._n_calls, self.model._n_updates = int(c["n_calls"]), int(c["model_n_updates"])
 
+    # -- persistence (pickle-free: sb3_initsets.common.sb3_state) ---------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """The resumable state: networks, optimizer, counters, replay and this driver's RNG."""
+        from sb3_initsets.common.sb3_state import off_policy_state
+
+        return {
+            "model": off_policy_state(self.model),
+            "rng": self.rng.bit_generator.state,
+            "counters": self.counters(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict` into a GoalPolicy built with the same settings."""
+        from sb3_initsets.common.sb3_state import load_off_policy_state
+
+        load_off_policy_state(self.model, state["model"])
+        self.rng.bit_generator.state = state["rng"]
+        if "counters" in state:
+            self.load_counters(state["counters"])
+
     def save(self, path: str) -> None:
-        self.model.save(path)
-        self.model.save_replay_buffer(path + ".replay")
+        """Write :meth:`state_dict` to ``path`` (an initsets file: no pickle)."""
+        from sb3_initsets.common.serialization import save
+
+        save(path, self.state_dict(), kind="sb3_initsets.GoalPolicy")
 
     def load_state(self, path: str) -> None:
-        cls = type(self.model)
-        loaded = cls.load(path, env=self.model.get_env(), device=self.model.device)
-        loaded.load_replay_buffer(path + ".replay")
-        loaded.set_logger(configure(None, [""]))
-        self.model = loaded
+        """Restore a file written by :meth:`save` into this (identically built) GoalPolicy."""
+        from sb3_initsets.common.serialization import load
+
+        self.load_state_dict(load(path, kind="sb3_initsets.GoalPolicy"))
 
 
 class _SpacesEnv(gym.Env):

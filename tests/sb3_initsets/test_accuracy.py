@@ -12,6 +12,7 @@ import pytest
 
 from gym_options import Option, OptionsEnv
 from sb3_initsets.cli import main as cli_main
+from sb3_initsets.common.rundir import RunMismatchError
 from sb3_initsets.experiments.accuracy import AccuracyConfig, run_accuracy
 from sb3_initsets.experiments.rollouts import BatchRollouts
 
@@ -152,7 +153,8 @@ def test_same_seed_same_csv_and_resume(tmp_path) -> None:
     assert (tmp_path / "c" / "metrics.csv").read_text() == a
     assert len(res.X) == 2
     with pytest.raises(
-        ValueError, match=re.escape("holds a run with other settings {'seed': (3, 4)}")
+        RunMismatchError,
+        match=re.escape("holds a checkpoint of a run with other settings (seed: 3 there, 4 now)"),
     ):
         run_accuracy(
             AccuracyConfig(env_id=ENV, method="weighted", seed=4, **TINY),
@@ -281,13 +283,12 @@ def test_presets_and_protocol_refusals(tmp_path) -> None:
     # a dqn run resumed as rainbow is refused, naming the setting
     small = {**TINY, "episodes": 1, "start_state_stride": 52}
     run_accuracy(AccuracyConfig(env_id=ENV, agent="dqn", **small), tmp_path, progress=False)
-    with pytest.raises(ValueError, match=re.escape("{'agent': ('dqn', 'rainbow')}")):
+    with pytest.raises(ValueError, match=re.escape('(agent: "dqn" there, "rainbow" now)')):
         run_accuracy(AccuracyConfig(env_id=ENV, agent="rainbow", **small), tmp_path, progress=False)
-    # a run folder of another protocol version is refused with what to do
-    c = json.loads((tmp_path / "config.json").read_text())
-    c["protocol_version"] = PROTOCOL_VERSION - 1
-    (tmp_path / "config.json").write_text(json.dumps(c))
+    # settings of another protocol version (files that predate the field are version 1)
+    old = json.loads((tmp_path / "config.json").read_text())
+    old.pop("protocol_version")
     with pytest.raises(
         ValueError, match="accuracy protocol version 1; this library runs version 2"
     ):
-        run_accuracy(AccuracyConfig(env_id=ENV, agent="dqn", **small), tmp_path, progress=False)
+        AccuracyConfig.from_dict(old)

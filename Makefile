@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 JOBS ?= 2
 
-.PHONY: venv run test test-slow lint format bench
+.PHONY: venv run test test-slow lint format bench mutate
 
 venv:
 	@bash scripts/bootstrap.sh
@@ -28,3 +28,8 @@ format: venv
 
 bench: venv
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+
+# Mutation testing (slow, not in CI; see docs/testing.md): MUTANTS="sum_tree ivf" picks modules.
+MUTANTS ?=
+mutate: venv
+	nice -n 15 $(PY) scripts/mutate.py --jobs $(JOBS) $(MUTANTS)

@@ -231,8 +231,9 @@ def test_runtime_option_with_custom_termination() -> None:
     assert {env.reset()[1]["option"] for _ in range(4)} == {0, 1}
 
 
-def test_td3_her_learns_on_the_view() -> None:
-    """The paper's protocol: random training starts, the -1/0 task reward, TD3 + HER."""
+def test_td3_her_trains_on_the_view_with_relabelled_rewards() -> None:
+    """The paper's protocol: random training starts, the -1/0 task reward, TD3 + HER. Too short
+    to learn (300 steps): it checks that training runs and HER's rewards are right."""
     env = OptionExecution(
         gym.make("InitSet-AntMediumMaze-v0", horizon=20).unwrapped,
         sampler=FixedSampler(option=0, start_state=None),

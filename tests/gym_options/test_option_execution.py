@@ -88,7 +88,8 @@ def test_inner_spaces_untouched() -> None:
     assert view.observation_space["observation"] is space
 
 
-def test_dqn_with_her_learns_a_few_hundred_steps(env: gym.Env) -> None:
+def test_dqn_with_her_trains_a_few_hundred_steps(env: gym.Env) -> None:
+    # a smoke test: 400 steps cannot learn FourRooms, so it checks that HER training runs
     model = DQN(
         "MultiInputPolicy",
         env,

@@ -11,6 +11,9 @@ from gymnasium.error import DependencyNotInstalled
 
 __all__ = ["Error", "suggest", "require"]
 
+#: packages that import mujoco (and so fix its OpenGL backend) when imported.
+_MUJOCO_USERS = frozenset({"mujoco", "robosuite", "gymnasium_robotics"})
+
 
 class Error(Exception):
     """Base class of gym_options' own errors (bad values raise ValueError/TypeError subclasses too)."""
@@ -25,7 +28,15 @@ def suggest(name: str, choices: Iterable[str]) -> str:
 
 
 def require(module: str, extra: str) -> ModuleType:
-    """Import ``module`` or raise DependencyNotInstalled naming the pip extra that provides it."""
+    """Import ``module`` or raise DependencyNotInstalled naming the pip extra that provides it.
+
+    Before the first import of a MuJoCo-based package, picks the OpenGL backend
+    (:func:`gym_options.rendering.select_gl_backend`): mujoco reads ``MUJOCO_GL`` only once.
+    """
+    if module.split(".")[0] in _MUJOCO_USERS:
+        from gym_options.rendering import select_gl_backend
+
+        select_gl_backend()
     try:
         return importlib.import_module(module)
     except ImportError as e:

@@ -4,6 +4,16 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
+# Offscreen MuJoCo rendering (Ant maze, robosuite) needs an OpenGL library: OSMesa (software,
+# any machine). Installed here when we can (root + apt-get); otherwise one line says what to do.
+if ! ldconfig -p 2>/dev/null | grep 'libOSMesa\.so' >/dev/null; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    { apt-get install -y -qq libosmesa6 || { apt-get update -qq && apt-get install -y -qq libosmesa6; }; } \
+      >/dev/null 2>&1 || echo "bootstrap: could not apt-get install libosmesa6; MuJoCo rendering tests will fail" >&2
+  else
+    echo "bootstrap: for MuJoCo rendering install OSMesa (Debian/Ubuntu: sudo apt-get install libosmesa6) or a GPU EGL driver" >&2
+  fi
+fi
 if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi

@@ -8,6 +8,11 @@ from contextlib import contextmanager
 import gymnasium as gym
 from gymnasium.utils.env_checker import check_env
 
+from gym_options.rendering import select_gl_backend
+
+# before any test module imports mujoco (it reads MUJOCO_GL once): EGL, else OSMesa
+select_gl_backend()
+
 try:  # two xdist workers on two cores: torch's own thread pool only oversubscribes
     import torch
 

@@ -72,6 +72,7 @@ from gymnasium import spaces
 from gym_options.domain import OptionsDomain
 from gym_options.errors import require, suggest
 from gym_options.options import Option
+from gym_options.rendering import MujocoFrameRenderer, View, check_render_mode
 from gym_options.snapshots.base import Snapshot
 from gym_options.snapshots.mujoco import MujocoBackend, MujocoState
 
@@ -111,6 +112,8 @@ OFFSET = 10.0
 #: the maze's extent in the paper frame (outer walls included), both axes.
 EXTENT = (-CELL * 1.5, CELL * 6.5)
 GOAL_TOLERANCE = 0.5
+#: metres the top view shows across its height (the 32 m maze plus a margin).
+TOP_VIEW_SPAN = 33.0
 #: radius of the Ant's torso sphere; a start must keep it clear of the walls.
 TORSO_RADIUS = 0.25
 #: training starts: up to this far (x and y) from an open cell's centre.
@@ -256,6 +259,9 @@ class AntMediumMazeEnv(gym.Env, OptionsDomain):
         horizon: H of the ``reach_goal`` option (the option-execution view truncates there).
         max_episode_steps: the domain truncates its own episodes after this many steps.
         include_cfrc_ext_in_observation: append gymnasium's Ant contact forces (78 entries).
+        render_mode: None or ``"rgb_array"`` (offscreen MuJoCo; see :mod:`gym_options.rendering`).
+        width, height: rendered frame size.
+        camera_name: ``"top"`` (the whole maze from above) or ``"follow"`` (tracks the torso).
 
     Example:
         >>> import gymnasium as gym, gym_options
@@ -267,7 +273,10 @@ class AntMediumMazeEnv(gym.Env, OptionsDomain):
         True
     """
 
-    metadata = {"render_modes": [], "render_fps": 20}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+    #: ``camera_name`` choices: the whole maze from above (orthographic, paper frame upright:
+    #: x to the right, y up) and a perspective camera following the torso.
+    RENDER_VIEWS = ("top", "follow")
 
     def __init__(
         self,
@@ -276,7 +285,17 @@ class AntMediumMazeEnv(gym.Env, OptionsDomain):
         horizon: int = 1000,
         max_episode_steps: int = 1000,
         include_cfrc_ext_in_observation: bool = False,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
+        camera_name: str = "top",
     ) -> None:
+        check_render_mode(render_mode, self.metadata)
+        if camera_name not in self.RENDER_VIEWS:
+            raise ValueError(
+                f"Unknown camera_name {camera_name!r}; choose from {list(self.RENDER_VIEWS)}."
+                f"{suggest(camera_name, self.RENDER_VIEWS)}"
+            )
         for name, flag in (
             ("eval_mode", eval_mode),
             ("include_cfrc_ext_in_observation", include_cfrc_ext_in_observation),
@@ -333,6 +352,12 @@ class AntMediumMazeEnv(gym.Env, OptionsDomain):
             ]
         )
         self._t = 0
+        self.render_mode, self.camera_name = render_mode, camera_name
+        self.renderer: MujocoFrameRenderer | None = None
+        if render_mode == "rgb_array":  # built only when asked: a plain env never touches GL
+            self.renderer = MujocoFrameRenderer(
+                self.ant.model, self.ant.data, self._views(), width=width, height=height
+            )
 
     # -- options-domain contract -------------------------------------------------------------
     @property
@@ -398,6 +423,9 @@ class AntMediumMazeEnv(gym.Env, OptionsDomain):
         else:
             snap, idx = self.snapshot_at(self._sample_start(rng)), -1
         self.task_goal = GOAL_REGION.sample(rng).astype(np.float32)
+        if self.renderer is not None:  # show the task goal: gymnasium-robotics' target sphere
+            site = self.maze_env.target_site_id  # (before the restore, which runs forward())
+            self.ant.model.site_pos[site, :2] = from_paper_frame(self.task_goal)
         self._restore(snap.state)
         self._t = 0
         return self._observe(), {"start_state": idx, "task_goal": self.task_goal.copy()}
@@ -434,5 +462,61 @@ class AntMediumMazeEnv(gym.Env, OptionsDomain):
         o[NQ + 1] = -o[NQ + 1]  # y velocity
         return o.astype(np.float32)
 
+    # -- rendering -------------------------------------------------------------------------
+    def _views(self) -> dict[str, View]:
+        mujoco = require("mujoco", "robotics")
+        torso = mujoco.mj_name2id(self.ant.model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+
+        def top(cam: Any) -> None:
+            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            cam.lookat[:] = (0.0, 0.0, 0.0)  # the maze centre, (10, 10) in the paper frame
+            # MuJoCo x right, y up; the frame is flipped top-to-bottom in render() so the
+            # paper frame (a mirror image of MuJoCo's) reads upright: x right, y up
+            cam.distance, cam.azimuth, cam.elevation = TOP_VIEW_SPAN, 90.0, -90.0
+
+        def follow(cam: Any) -> None:
+            cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+            cam.trackbodyid = torso
+            cam.distance, cam.azimuth, cam.elevation = 9.0, 270.0, -65.0
+
+        return {
+            # shadows and reflections would triple the cost of a software-rendered frame
+            "top": View(
+                setup=top, orthographic=True, fovy=TOP_VIEW_SPAN, shadows=False, reflections=False
+            ),
+            "follow": View(setup=follow, shadows=False, reflections=False),
+        }
+
+    def top_view_pixels(self, xy: Any) -> np.ndarray:
+        """Paper-frame points -> (column, row) pixel coordinates in the ``"top"`` view's frames.
+
+        The top view is orthographic and centred on the maze, so the map is affine; points on
+        the floor land exactly there (walls, 1 m tall here, too: no perspective).
+        """
+        if self.renderer is None:
+            raise ValueError('top_view_pixels needs an env made with render_mode="rgb_array"')
+        p = _xy_array(xy, "top_view_pixels")
+        w, h = self.renderer.width, self.renderer.height
+        scale = h / TOP_VIEW_SPAN  # pixels per metre (the view's fovy spans the height)
+        centre = (EXTENT[0] + EXTENT[1]) / 2
+        col = w / 2 + (p[..., 0] - centre) * scale
+        row = h / 2 - (p[..., 1] - centre) * scale
+        return np.stack([col, row], axis=-1)
+
+    def render(self) -> np.ndarray | None:
+        if self.renderer is None:
+            return None
+        return self.render_view(self.camera_name)
+
+    def render_view(self, view: str) -> np.ndarray:
+        """A frame from ``view`` (one of :data:`RENDER_VIEWS`), whatever ``camera_name`` is."""
+        if self.renderer is None:
+            raise ValueError('render_view needs an env made with render_mode="rgb_array"')
+        frame = self.renderer.render(view)
+        return np.ascontiguousarray(frame[::-1]) if view == "top" else frame
+
     def close(self) -> None:
+        if getattr(self, "renderer", None) is not None:
+            self.renderer.close()
+            self.renderer = None
         self.maze_env.close()

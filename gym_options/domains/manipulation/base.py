@@ -56,8 +56,9 @@ import numpy as np
 from gymnasium import spaces
 
 from gym_options.domain import OptionsDomain
-from gym_options.errors import require
+from gym_options.errors import require, suggest
 from gym_options.options import Option
+from gym_options.rendering import MujocoFrameRenderer, View, check_render_mode
 from gym_options.snapshots.base import Snapshot
 from gym_options.snapshots.robosuite import RobosuiteBackend, RobosuiteState
 
@@ -191,10 +192,34 @@ class ManipulationState:
 class ManipulationDomain(gym.Env, OptionsDomain):
     """Shared implementation of :class:`DoorEnv`, :class:`LeverEnv` and :class:`SlideEnv`."""
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "render_fps": 20}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
     spec_name: ClassVar[str] = ""
+    #: ``camera_name`` choices: robosuite's cameras of the scene.
+    RENDER_VIEWS: ClassVar[tuple[str, ...]] = (
+        "frontview",
+        "agentview",
+        "sideview",
+        "birdview",
+        "robot0_robotview",
+        "robot0_eye_in_hand",
+    )
 
-    def __init__(self, *, horizon: int = 250, start_states: str | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        horizon: int = 250,
+        start_states: str | None = None,
+        render_mode: str | None = None,
+        width: int = 256,
+        height: int = 256,
+        camera_name: str = "frontview",
+    ) -> None:
+        check_render_mode(render_mode, self.metadata)
+        if camera_name not in self.RENDER_VIEWS:
+            raise ValueError(
+                f"Unknown camera_name {camera_name!r}; choose from {list(self.RENDER_VIEWS)}."
+                f"{suggest(camera_name, self.RENDER_VIEWS)}"
+            )
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)):
             raise TypeError(f"horizon must be an int, got {horizon!r}")
         if horizon < 1:
@@ -274,6 +299,15 @@ class ManipulationDomain(gym.Env, OptionsDomain):
         self._start_joint = 0.0
         self._best = 0.0
         self._t = 0
+        self.render_mode, self.camera_name = render_mode, camera_name
+        self.renderer: MujocoFrameRenderer | None = None
+        if render_mode == "rgb_array":  # our own offscreen renderer on robosuite's model/data
+            # (robosuite's has_offscreen_renderer would also render camera observables)
+            views = {
+                name: View(camera=name, shadows=False, reflections=False, geom_groups=(1, 2))
+                for name in self.RENDER_VIEWS
+            }
+            self.renderer = MujocoFrameRenderer(self._m, self._d, views, width=width, height=height)
 
     def _observation_box(self, arm_range: np.ndarray) -> spaces.Box:
         """Finite bounds per component (:data:`OBS_BOUNDS`); observations are clipped to them."""
@@ -449,7 +483,21 @@ class ManipulationDomain(gym.Env, OptionsDomain):
         )
         return np.clip(obs, self._obs_lo, self._obs_hi).astype(np.float32)
 
+    def render(self) -> np.ndarray | None:
+        if self.renderer is None:
+            return None
+        return self.renderer.render(self.camera_name)
+
+    def render_view(self, view: str) -> np.ndarray:
+        """A frame from camera ``view`` (one of :data:`RENDER_VIEWS`), whatever ``camera_name`` is."""
+        if self.renderer is None:
+            raise ValueError('render_view needs an env made with render_mode="rgb_array"')
+        return self.renderer.render(view)
+
     def close(self) -> None:
+        if getattr(self, "renderer", None) is not None:
+            self.renderer.close()
+            self.renderer = None
         sim_env = getattr(self, "sim_env", None)
         if sim_env is not None:
             sim_env.close()

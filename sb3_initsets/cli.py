@@ -57,6 +57,8 @@ def _config(args: argparse.Namespace, method: str, seed: int):
         kw["env_kwargs"] = {"horizon": args.horizon}
     if args.n_envs is not None:
         kw["n_envs"] = args.n_envs
+    if getattr(args, "videos", None):
+        kw["video_episodes"] = list(args.videos)
     return AccuracyConfig(
         env_id=args.env,
         method=method,
@@ -133,6 +135,15 @@ def _add_run_args(p: argparse.ArgumentParser, *, episodes: int) -> None:
     )
     p.add_argument(
         "--no-resume", action="store_true", help="start over even if --out holds a checkpoint"
+    )
+    p.add_argument(
+        "--videos",
+        nargs="+",
+        type=int,
+        metavar="EPISODE",
+        default=None,
+        help="after these episodes write MP4s of a successful and a failed rollout per option "
+        "(OUT/videos/episode_NNN)",
     )
 
 

@@ -101,6 +101,9 @@ class AccuracyConfig:
     """Extra keyword arguments for the initiation learner."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Extra keyword arguments for ``gym.make``."""
+    video_episodes: list[int] = field(default_factory=list)
+    """After these episodes (1-based), write MP4s of a successful and a failed greedy rollout
+    per option to ``out_dir/videos/episode_NNN`` (:mod:`.videos`; needs the ``video`` extra)."""
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -360,6 +363,12 @@ def run_accuracy(
             if loss is not None:
                 stats["policy_loss"] = loss
         stats.update(learner.update(policy=greedy, n_updates=cfg.ivf_updates) or {})
+        if out is not None and ep + 1 in cfg.video_episodes:
+            from sb3_initsets.experiments.videos import record_episode_videos
+
+            act = policy.greedy if policy is not None else (lambda b, ep=ep: policy_act(b, ep))
+            d = out / "videos" / f"episode_{ep + 1:03d}"
+            record_episode_videos(cfg.env_id, cfg.env_kwargs, act, pairs, y, d)
         if out is not None:
             if cfg.checkpoint_every and (
                 (ep + 1) % cfg.checkpoint_every == 0 or ep + 1 == cfg.episodes

@@ -1,0 +1,170 @@
+"""Draw a maze from above with each option's learned initiation set over the scene (Fig. 7 style).
+
+For each option (a goal at an open cell's centre, ``--goals``), start positions are drawn
+uniformly within ``--radius`` m of the goal (clear of the walls) and rolled out for
+``--horizon`` steps with random actions (no trained walker ships with the library); a start is
+positive when the rollout reaches the goal (``goal_reached``). The library's
+``InitiationClassifier`` (binary, balanced) is fitted on (x, y) -> outcome, and its predicted
+set (probability > 0.5) is painted over the simulator's top view, with the samples as dots
+(filled: success) and the goal as a ring. With random actions the learned sets are what such a
+policy can reach in H steps: little more than the goal tolerance.
+
+Works for any registered maze id whose domain has ``render_view("top")``,
+``top_view_pixels(xy)``, ``snapshot_at(xy)`` and ``cell_centres`` (InitSet-AntMediumMaze-v0;
+a point-mass maze with the same methods works unchanged).
+
+    python scripts/render_maze_initiation.py [--env InitSet-AntMediumMaze-v0] [--samples 48]
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from PIL import Image, ImageDraw
+
+import gym_options  # noqa: F401  (registers InitSet-*)
+
+ROOT = Path(__file__).resolve().parents[1]
+REQUIRED = ("render_view", "top_view_pixels", "snapshot_at", "cell_centres")
+COLOURS = ((230, 25, 75), (60, 180, 75), (0, 130, 200), (245, 130, 48), (145, 30, 180))
+#: default option goals: open-cell centres (paper frame) along the maze's corridors.
+GOALS = ((8.0, 0.0), (12.0, 8.0), (4.0, 16.0), (20.0, 20.0))
+LATTICE = 0.25  # metres between the points the classifier is evaluated on
+
+
+def maze_domain(env_id: str, size: int) -> Any:
+    env = gym.make(env_id, render_mode="rgb_array", width=size, height=size)
+    d = env.unwrapped
+    missing = [m for m in REQUIRED if not hasattr(d, m)]
+    if missing:
+        raise TypeError(f"{env_id} is not a maze domain this script can draw: it lacks {missing}")
+    return d
+
+
+def outcomes(
+    d: Any, goal: np.ndarray, *, samples: int, radius: float, horizon: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Random-action rollouts from starts near ``goal``: (starts [N, 2], success [N])."""
+    starts, success = [], []
+    while len(starts) < samples:
+        xy = goal + rng.uniform(-radius, radius, 2)
+        if not _open(d, xy):  # inside or touching a wall: draw again
+            continue
+        snap = d.snapshot_at(xy)
+        d.reset(options={"start_state": snap})
+        ok = bool(d.goal_reached(d.achieved_goal(), goal))
+        for _ in range(horizon):
+            if ok:
+                break
+            d.step(d.action_space.sample())
+            ok = bool(d.goal_reached(d.achieved_goal(), goal))
+        starts.append(xy)
+        success.append(ok)
+    return np.array(starts, np.float32), np.array(success)
+
+
+def _open(d: Any, xy: np.ndarray) -> bool:
+    try:
+        d.snapshot_at(xy)
+    except ValueError:
+        return False
+    return True
+
+
+def fit_initiation_set(starts: np.ndarray, success: np.ndarray, *, seed: int, fits: int):
+    from gymnasium import spaces
+
+    from sb3_initsets.learners.classifiers import InitiationClassifier
+
+    box = spaces.Box(-10.0, 30.0, (2,), np.float32)
+    clf = InitiationClassifier(box, box, seed=seed, epochs=3, batch_size=64)
+    clf.add(starts, np.zeros_like(starts), success)
+    for _ in range(fits):
+        clf.fit()
+    return clf
+
+
+def render_initiation_sets(
+    env_id: str = "InitSet-AntMediumMaze-v0",
+    goals: Sequence[Sequence[float]] = GOALS,
+    *,
+    samples: int = 48,
+    radius: float = 2.0,
+    horizon: int = 25,
+    fits: int = 40,
+    size: int = 480,
+    seed: int = 0,
+) -> tuple[Image.Image, dict[str, Any]]:
+    """The picture and, per option, the sampled starts, outcomes and the predicted set's area."""
+    d = maze_domain(env_id, size)
+    d.action_space.seed(seed)
+    rng = np.random.default_rng(seed)
+    d.reset(seed=seed, options={"start_state": d.snapshot_at(d.cell_centres[0])})
+    img = Image.fromarray(d.render_view("top")).convert("RGBA")
+    overlay = Image.new("RGBA", img.size, (0, 0, 0, 0))
+    draw = ImageDraw.Draw(overlay)
+    lo, hi = d.cell_centres.min(0) - 2.0, d.cell_centres.max(0) + 2.0
+    gx, gy = np.meshgrid(np.arange(lo[0], hi[0], LATTICE), np.arange(lo[1], hi[1], LATTICE))
+    lattice = np.stack([gx.ravel(), gy.ravel()], -1).astype(np.float32)
+    lattice = lattice[[_open(d, xy) for xy in lattice]]
+    half = (
+        LATTICE / 2 * (d.top_view_pixels([[LATTICE, 0.0]]) - d.top_view_pixels([[0.0, 0.0]]))[0, 0]
+    )
+    stats: dict[str, Any] = {}
+    for k, goal in enumerate(np.asarray(goals, np.float32)):
+        c = COLOURS[k % len(COLOURS)]
+        starts, ok = outcomes(d, goal, samples=samples, radius=radius, horizon=horizon, rng=rng)
+        clf = fit_initiation_set(starts, ok, seed=seed + k, fits=fits)
+        inside = lattice[clf.predict(lattice)]
+        for col, row in d.top_view_pixels(inside):
+            draw.rectangle([col - half, row - half, col + half, row + half], fill=(*c, 110))
+        for (col, row), s in zip(d.top_view_pixels(starts), ok):
+            draw.ellipse(
+                [col - 2.5, row - 2.5, col + 2.5, row + 2.5],
+                outline=(*c, 255),
+                fill=(*c, 255) if s else None,
+            )
+        (col, row) = d.top_view_pixels(goal[None])[0]
+        r = 0.5 * 2 * half / LATTICE  # the goal tolerance, 0.5 m
+        draw.ellipse([col - r, row - r, col + r, row + r], outline=(255, 255, 255, 255), width=2)
+        name = f"({goal[0]:g}, {goal[1]:g})"
+        stats[name] = {
+            "successes": int(ok.sum()),
+            "samples": len(ok),
+            "area_m2": float(len(inside) * LATTICE**2),
+        }
+    d.close()
+    return Image.alpha_composite(img, overlay).convert("RGB"), stats
+
+
+def main(argv: Sequence[str] | None = None) -> Path:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", default="InitSet-AntMediumMaze-v0")
+    p.add_argument("--samples", type=int, default=48, help="start positions per option")
+    p.add_argument("--horizon", type=int, default=25)
+    p.add_argument("--fits", type=int, default=40, help="classifier refits (3 epochs each)")
+    p.add_argument("--size", type=int, default=480)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=ROOT / "docs" / "img" / "ant_maze_initiation.png")
+    a = p.parse_args(argv)
+    img, stats = render_initiation_sets(
+        a.env, samples=a.samples, horizon=a.horizon, fits=a.fits, size=a.size, seed=a.seed
+    )
+    out = a.out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    img.quantize(colors=192, method=Image.Quantize.MEDIANCUT).save(out, optimize=True)
+    for name, s in stats.items():
+        print(
+            f"option to {name}: {s['successes']}/{s['samples']} starts succeed, set {s['area_m2']:.1f} m^2"
+        )
+    print(f"wrote {out} ({out.stat().st_size // 1024} KiB)")
+    return out
+
+
+if __name__ == "__main__":
+    main()

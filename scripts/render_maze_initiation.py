@@ -112,9 +112,8 @@ def render_initiation_sets(
     gx, gy = np.meshgrid(np.arange(lo[0], hi[0], LATTICE), np.arange(lo[1], hi[1], LATTICE))
     lattice = np.stack([gx.ravel(), gy.ravel()], -1).astype(np.float32)
     lattice = lattice[[_open(d, xy) for xy in lattice]]
-    half = (
-        LATTICE / 2 * (d.top_view_pixels([[LATTICE, 0.0]]) - d.top_view_pixels([[0.0, 0.0]]))[0, 0]
-    )
+    px_per_m = float((d.top_view_pixels([[1.0, 0.0]]) - d.top_view_pixels([[0.0, 0.0]]))[0, 0])
+    half = LATTICE / 2 * px_per_m  # half a lattice step, in pixels
     stats: dict[str, Any] = {}
     for k, goal in enumerate(np.asarray(goals, np.float32)):
         c = COLOURS[k % len(COLOURS)]
@@ -130,13 +129,15 @@ def render_initiation_sets(
                 fill=(*c, 255) if s else None,
             )
         (col, row) = d.top_view_pixels(goal[None])[0]
-        r = 0.5 * 2 * half / LATTICE  # the goal tolerance, 0.5 m
+        r = 0.5 * px_per_m  # the goal tolerance, 0.5 m
         draw.ellipse([col - r, row - r, col + r, row + r], outline=(255, 255, 255, 255), width=2)
         name = f"({goal[0]:g}, {goal[1]:g})"
         stats[name] = {
             "successes": int(ok.sum()),
             "samples": len(ok),
             "area_m2": float(len(inside) * LATTICE**2),
+            "starts": starts,
+            "success": ok,
         }
     d.close()
     return Image.alpha_composite(img, overlay).convert("RGB"), stats

@@ -82,4 +82,4 @@ def test_accuracy_flag_writes_videos_at_the_chosen_episodes(tmp_path) -> None:
     for v in videos:
         assert re.fullmatch(r"rollout-s\d+-\w+-(success|failure)\.mp4", v.name)
         n = len(_frames(v))
-        assert 2 <= n <= 7  # reset frame + up to H = 6 steps
+        assert 1 <= n <= 7  # reset frame + up to H = 6 steps (ffmpeg may drop the last one)

@@ -1,0 +1,72 @@
+"""The scripts that render the docs' pictures, each run on a small sample."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+SCRIPTS = Path(__file__).parents[1] / "scripts"
+
+
+def load(name: str):
+    spec = importlib.util.spec_from_file_location(f"scripts_{name}", SCRIPTS / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_manipulation_gallery(tmp_path) -> None:
+    mod = load("render_manipulation_gallery")
+    out = mod.main(
+        ["--tasks", "door", "--per-task", "2", "--size", "64", "--out", str(tmp_path / "g.png")]
+    )
+    img = np.asarray(Image.open(out).convert("RGB"))
+    assert img.shape == (64, 128, 3)
+    left, right = img[16:, :64].astype(int), img[16:, 64:].astype(int)
+    assert left.std() > 10 and np.abs(left - right).mean() > 1  # two different grasps rendered
+
+
+def test_maze_initiation_sets(tmp_path) -> None:
+    mod = load("render_maze_initiation")
+    img, stats = mod.render_initiation_sets(
+        goals=[(0.0, 0.0), (20.0, 20.0)], samples=16, radius=0.8, horizon=2, fits=3, size=96
+    )
+    assert img.size == (96, 96)
+    for goal, s in zip([(0.0, 0.0), (20.0, 20.0)], stats.values()):
+        # two random steps barely move the ant: success is being within the 0.5 m tolerance
+        dist = np.linalg.norm(s["starts"] - np.array(goal), axis=1)
+        assert np.all(s["success"][dist < 0.4]) and not np.any(s["success"][dist > 0.7])
+        assert s["samples"] == 16 and s["success"].any() and s["area_m2"] > 0
+    with pytest.raises(TypeError, match="is not a maze domain this script can draw"):
+        mod.maze_domain("InitSet-FourRooms-Symbolic-v0", 32)
+
+
+def test_four_rooms_maps(tmp_path) -> None:
+    from sb3_initsets.experiments.accuracy import AccuracyConfig, run_accuracy
+
+    mod = load("render_four_rooms_maps")
+    cfg = AccuracyConfig(method="random", episodes=1, policy_updates=0, env_kwargs={"horizon": 5})
+    run_accuracy(cfg, tmp_path / "run", progress=False)
+    config, X, Y = mod.load_decisions(tmp_path / "run")
+    img = np.asarray(mod.draw_maps(config, X, Y))
+    t = 8 * mod.SCALE
+    assert img.shape == (19 * t, 4 * 19 * t, 3)
+    # every admitted start state's cell is tinted green or red (about (t - 3)^2 pixels each)
+    red_or_green = (np.abs(img[..., 0].astype(int) - img[..., 1]) > 80).sum()
+    assert red_or_green > 0.5 * X[-1].sum() * (t - 3) ** 2
+
+
+def test_montezuma_start_states_over_a_frame(tmp_path, monkeypatch) -> None:
+    mod = load("draw_montezuma")
+    monkeypatch.setattr(
+        sys, "argv", ["draw_montezuma.py", "--scale", "1", "--out", str(tmp_path / "m.png")]
+    )
+    mod.main()
+    img = np.asarray(Image.open(tmp_path / "m.png").convert("RGB"))
+    assert img.shape == (210, 160, 3) and (np.all(img == (0, 255, 0), axis=-1)).sum() > 20

@@ -154,8 +154,8 @@ class View:
     setup: Callable[[Any], None] | None = None
     orthographic: bool = False
     fovy: float | None = None
-    #: shadows and reflections cost most of a software-rendered frame (480x480 Ant maze top
-    #: view with EGL on llvmpipe: 0.74 s with both, 0.37 s without; measured on 2 busy cores).
+    #: shadows and reflections cost most of a software-rendered frame (480x480 Ant maze view
+    #: from above, EGL on Mesa's software device: 0.74 s with both, 0.37 s without; 2 busy cores).
     shadows: bool = True
     reflections: bool = True
     #: geom groups drawn (None: MuJoCo's default, 0-2); robosuite keeps collision meshes in 0.

@@ -21,6 +21,7 @@ def load(name: str):
     return mod
 
 
+@pytest.mark.slow  # a second robosuite build (test_rendering renders Door in the default suite)
 def test_manipulation_gallery(tmp_path) -> None:
     mod = load("render_manipulation_gallery")
     out = mod.main(

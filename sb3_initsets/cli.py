@@ -74,6 +74,8 @@ def _config(args: argparse.Namespace, method: str, seed: int):
         kw["n_envs"] = args.n_envs
     if args.agent is not None:
         kw["agent"] = args.agent
+    if getattr(args, "videos", None):
+        kw["video_episodes"] = list(args.videos)
     return AccuracyConfig(method=method, seed=seed, **kw)
 
 
@@ -225,6 +227,15 @@ def _add_run_args(p: argparse.ArgumentParser, *, preset: str) -> None:
     )
     p.add_argument(
         "--no-resume", action="store_true", help="start over even if --out holds a checkpoint"
+    )
+    p.add_argument(
+        "--videos",
+        nargs="+",
+        type=int,
+        metavar="EPISODE",
+        default=None,
+        help="after these episodes write MP4s of a successful and a failed rollout per option "
+        "(OUT/videos/episode_NNN)",
     )
 
 

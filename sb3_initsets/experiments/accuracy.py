@@ -156,6 +156,9 @@ class AccuracyConfig:
     """Extra keyword arguments for ``gym.make``."""
     protocol_version: int = PROTOCOL_VERSION
     """The procedure's version (see ``PROTOCOL_VERSION``); recorded, not a knob."""
+    video_episodes: list[int] = field(default_factory=list)
+    """After these episodes (1-based), write MP4s of a successful and a failed greedy rollout
+    per option to ``out_dir/videos/episode_NNN`` (:mod:`.videos`; needs the ``video`` extra)."""
 
     def __post_init__(self) -> None:
         from sb3_initsets.experiments.policy import AGENTS
@@ -566,6 +569,12 @@ def run_accuracy(
             n_ivf = 0
         stats.update(learner.update(policy=ivf_policy, n_updates=n_ivf) or {})
         history.append(stats)
+        if out is not None and ep + 1 in cfg.video_episodes:
+            from sb3_initsets.experiments.videos import record_episode_videos
+
+            act = policy.greedy if policy is not None else (lambda b, ep=ep: policy_act(b, ep))
+            d = out / "videos" / f"episode_{ep + 1:03d}"
+            record_episode_videos(cfg.env_id, cfg.env_kwargs, act, pairs, y, d)
         if run is not None:
             if checkpointing and ((ep + 1) % cfg.checkpoint_every == 0 or ep + 1 == cfg.episodes):
                 _checkpoint(run, ep, X, Y, learner, policy, history)

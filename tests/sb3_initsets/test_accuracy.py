@@ -262,7 +262,7 @@ def test_cli_presets_for_image_domains() -> None:
 
 
 def test_presets_and_protocol_refusals(tmp_path) -> None:
-    from sb3_initsets.experiments.accuracy import PRESETS, PROTOCOL_VERSION
+    from sb3_initsets.experiments.accuracy import PRESETS
 
     cfg = AccuracyConfig.from_preset("cpu", method="gvf")
     assert cfg.start_state_stride == PRESETS["cpu"]["start_state_stride"] and cfg.method == "gvf"

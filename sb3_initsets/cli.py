@@ -2,6 +2,7 @@
 
 initsets accuracy --env InitSet-FourRooms-Symbolic-v0 --method weighted --episodes 30 --seed 0 --out runs/w0
 initsets compare runs/* --out runs/compare
+initsets sweep accuracy --methods binary weighted --seeds 0 1 2 --out runs/sweep   # on Ray Tune
 initsets main            # the README's main job: binary vs weighted vs gvf on FourRooms
 initsets demo            # ground truth: BFS and random controllers from every start state
 """
@@ -70,7 +71,12 @@ def _config(args: argparse.Namespace, method: str, seed: int):
 def _accuracy(args: argparse.Namespace) -> int:
     from sb3_initsets.experiments.accuracy import run_accuracy
 
-    res = run_accuracy(_config(args, args.method, args.seed), args.out, resume=not args.no_resume)
+    res = run_accuracy(
+        _config(args, args.method, args.seed),
+        args.out,
+        resume=not args.no_resume,
+        tensorboard=args.tensorboard,
+    )
     print(f"\n{args.env}, method {args.method}, seed {args.seed}, episode {len(res.X) - 1}:")
     print(res.table())
     print(f"results in {args.out}")
@@ -85,8 +91,8 @@ def _compare(args: argparse.Namespace) -> int:
         raise SystemExit(
             f"initsets compare: no run directories with metrics.json among {args.runs}"
         )
-    print(compare_runs(dirs, args.out))
-    print(f"plots in {args.out}")
+    print(compare_runs(dirs, args.out, reps=args.reps, seed=args.bootstrap_seed))
+    print(f"tables (CSV) and plots in {args.out}")
     return 0
 
 
@@ -103,11 +109,10 @@ def _main(args: argparse.Namespace) -> int:
     for method in args.methods:
         for seed in args.seeds:
             d = out / f"{method}-seed{seed}"
-            run_accuracy(_config(args, method, seed), d, resume=not args.no_resume)
+            tb = None if args.tensorboard is None else Path(args.tensorboard) / d.name
+            run_accuracy(_config(args, method, seed), d, resume=not args.no_resume, tensorboard=tb)
             dirs.append(d)
-    print(
-        f"\n{args.env}: final episode ({args.episodes} episodes), mean ± 95% CI over {len(args.seeds)} seed(s)"
-    )
+    print(f"\n{args.env}: final episode ({args.episodes} episodes), {len(args.seeds)} seed(s)")
     print(compare_runs(dirs, out / "compare"))
     print(f"per-run results in {out}/<method>-seed<k>/, comparison plots in {out}/compare/")
     return 0
@@ -136,6 +141,127 @@ def _add_run_args(p: argparse.ArgumentParser, *, episodes: int) -> None:
     )
 
 
+_TB_HELP = "write TensorBoard scalars per episode into this directory (the sweep extra)"
+
+
+# --- initsets sweep -----------------------------------------------------------------------
+def _accuracy_sweep_args(p: argparse.ArgumentParser) -> None:
+    _add_run_args(p, episodes=30)
+    p.add_argument("--env", nargs="+", default=[DEFAULT_ENV], help="one or more envs (tasks)")
+
+
+def _accuracy_sweep_config(args: argparse.Namespace, method: str, seed: int, env: str | None):
+    from dataclasses import asdict
+
+    return asdict(_config(argparse.Namespace(**{**vars(args), "env": env}), method, seed))
+
+
+# experiment name -> (add its run flags to a parser, (args, method, seed, env) -> config dict).
+# An experiment registered in sb3_initsets.experiments.registry without an entry here takes its
+# settings from --set KEY=JSON only.
+SWEEP_FLAGS = {"accuracy": (_accuracy_sweep_args, _accuracy_sweep_config)}
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    import json
+
+    from sb3_initsets.experiments import sweep as sw
+    from sb3_initsets.experiments.compare import compare_runs
+    from sb3_initsets.experiments.registry import get_experiment
+
+    runner = get_experiment(args.experiment)
+    if getattr(args, "no_resume", False):
+        raise SystemExit("initsets sweep: a sweep always resumes; use another --out to start over")
+    sets = {}
+    for kv in args.set or []:
+        key, sep, val = kv.partition("=")
+        if not sep:
+            raise SystemExit(f"initsets sweep: --set {kv!r} is not KEY=VALUE (e.g. episodes=5)")
+        try:
+            sets[key] = json.loads(val)
+        except json.JSONDecodeError:
+            sets[key] = val  # a bare string
+    build = SWEEP_FLAGS.get(args.experiment, (None, None))[1]
+
+    def base_for(method: str, seed: int, env: str | None) -> dict:
+        d = build(args, method, seed, env) if build else {}
+        for key, val in sets.items():
+            sw._set_dotted(d, key, val)
+        return d
+
+    envs = getattr(args, "env", None)
+    try:
+        trials = sw.plan_trials(
+            runner,
+            None,
+            args.out,
+            methods=args.methods,
+            seeds=args.seeds,
+            bonuses=args.bonus,
+            envs=envs if isinstance(envs, list) else None,
+            base_for=base_for,
+        )
+        if args.dry_run:
+            sw.check_settings(args.out, runner.name, trials)
+            print(f"{len(trials)} trial(s) of {runner.name}; dry run, nothing started:")
+            print(sw.format_plan(trials))
+            return 0
+        rep = sw.run_sweep(
+            runner.name,
+            trials,
+            args.out,
+            address=args.address,
+            cpus=args.cpus,
+            tensorboard=args.tensorboard,
+        )
+    except sw.SweepError as e:
+        raise SystemExit(f"initsets sweep: {e}") from None
+    print(
+        f"\n{len(rep.trials)} trial(s): {len(rep.skipped)} already complete, "
+        f"{len(rep.finished)} finished now, {len(rep.failed)} failed ({rep.seconds:.0f} s)"
+    )
+    for name, err in rep.failed.items():
+        print(f"FAILED {name}: {err}")
+    done = [t.out_dir for t in trials if sw.trial_done(t)]
+    if done:
+        print(compare_runs(done, Path(args.out) / "compare", metrics=runner.metrics))
+        print(f"per-trial results in {args.out}/<trial>/, comparison in {args.out}/compare/")
+    return 1 if rep.failed else 0
+
+
+def _add_sweep_parser(sub) -> None:
+    from sb3_initsets.experiments.registry import EXPERIMENTS
+
+    sweep = sub.add_parser("sweep", help="a grid of runs of one experiment on Ray Tune")
+    exps = sweep.add_subparsers(dest="experiment", required=True)
+    for name, runner in EXPERIMENTS.items():
+        p = exps.add_parser(name, conflict_handler="resolve", help=f"sweep {name} runs")
+        add_flags = SWEEP_FLAGS.get(name, (None, None))[0]
+        if add_flags is not None:
+            add_flags(p)
+        p.add_argument("--methods", nargs="+", required=True, help="grid axis: methods")
+        p.add_argument("--seeds", nargs="+", type=int, default=[0], help="grid axis: seeds")
+        if runner.bonus_key is not None:
+            p.add_argument(
+                "--bonus",
+                nargs="+",
+                type=float,
+                default=None,
+                help="grid axis for the optimistic- methods: count-bonus scales c",
+            )
+        p.add_argument("--set", action="append", metavar="KEY=JSON", help="any config field")
+        p.add_argument("--out", required=True, help="sweep directory: one subdir per trial")
+        p.add_argument(
+            "--address", default=None, help="existing Ray cluster: auto | host:port | ray://..."
+        )
+        p.add_argument("--cpus", type=int, default=None, help="local Ray CPUs (default: all)")
+        p.add_argument("--tensorboard", default=None, help=_TB_HELP + ", one subdir per trial")
+        p.add_argument("--dry-run", action="store_true", help="list the trials, start nothing")
+        p.set_defaults(func=_sweep)
+        if runner.bonus_key is None:
+            p.set_defaults(bonus=None)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from sb3_initsets.experiments.accuracy import METHODS
 
@@ -151,11 +277,16 @@ def build_parser() -> argparse.ArgumentParser:
     acc.add_argument(
         "--out", required=True, help="output directory (resumed if it holds a checkpoint)"
     )
+    acc.add_argument("--tensorboard", default=None, help=_TB_HELP)
     acc.set_defaults(func=_accuracy)
 
-    cmp_ = sub.add_parser("compare", help="overlay runs: mean and 95%% band over seeds per method")
+    cmp_ = sub.add_parser(
+        "compare", help="aggregate runs per method with rliable: IQM, mean, 95%% bootstrap CIs"
+    )
     cmp_.add_argument("runs", nargs="+", help="run directories written by `initsets accuracy`")
     cmp_.add_argument("--out", default="runs/compare")
+    cmp_.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
+    cmp_.add_argument("--bootstrap-seed", type=int, default=0)
     cmp_.set_defaults(func=_compare)
 
     main = sub.add_parser("main", help="the README's main job: compare methods on FourRooms")
@@ -169,7 +300,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--image", action="store_true", help="84x84 image observations (InitSet-FourRooms-v0)"
     )
     main.add_argument("--montezuma", action="store_true", help="run on InitSet-MontezumaRevenge-v0")
+    main.add_argument("--tensorboard", default=None, help=_TB_HELP)
     main.set_defaults(func=_main)
+
+    _add_sweep_parser(sub)
 
     demo = sub.add_parser(
         "demo", help="FourRooms ground truth: BFS and random controllers from every start state"

@@ -31,6 +31,7 @@ from gym_options.domain import find_domain
 from gym_options.errors import suggest
 from sb3_initsets.experiments.policy import GoalPolicy
 from sb3_initsets.experiments.rollouts import BatchRollouts, Trajectory
+from sb3_initsets.experiments.tblog import decision_scalars, open_tensorboard
 
 __all__ = [
     "AccuracyConfig",
@@ -271,6 +272,7 @@ def run_accuracy(
     progress: bool = True,
     learner: InitiationLearnerLike | None = None,
     policy_act: Callable[[dict[str, np.ndarray], int], np.ndarray] | None = None,
+    tensorboard: str | os.PathLike | None = None,
 ) -> AccuracyResult:
     """Run Algorithm 1 and write its results to ``out_dir`` (when given).
 
@@ -282,6 +284,8 @@ def run_accuracy(
         learner: inject an initiation learner (default: built from ``cfg.method``).
         policy_act: inject a policy ``(obs_batch, episode) -> actions`` instead of training one
             (tests use a known controller; nothing is then trained).
+        tensorboard: a directory for TensorBoard scalars per episode (see
+            :func:`sb3_initsets.experiments.tblog.decision_scalars`); not part of the settings.
     """
     make_domain = lambda: find_domain(gym.make(cfg.env_id, **cfg.env_kwargs))  # noqa: E731
     probe = gym_options.OptionExecution(make_domain())
@@ -327,6 +331,7 @@ def run_accuracy(
         def greedy(obs: np.ndarray, goals: np.ndarray) -> np.ndarray:
             return policy.greedy({"observation": obs, "desired_goal": goals})
 
+    tb = open_tensorboard(tensorboard)
     bar = _progress(range(start_ep, cfg.episodes), progress, desc=f"{cfg.method} seed {cfg.seed}")
     for ep in bar:
         x = np.asarray(
@@ -366,9 +371,13 @@ def run_accuracy(
             ):
                 _checkpoint(out, ep, X, Y, learner, policy)
             _write_metrics(out, AccuracyResult(cfg, domain.option_names, X[: ep + 1], Y[: ep + 1]))
+        if tb is not None:
+            tb.scalars(ep, decision_scalars(X[ep], Y[ep], domain.option_names, stats))
         if hasattr(bar, "set_postfix"):
             bar.set_postfix(acc=f"{(x == y).mean():.3f}", size=f"{y.mean():.3f}")
 
+    if tb is not None:
+        tb.close()
     result = AccuracyResult(cfg, domain.option_names, X, Y, out)
     if out is not None:
         _write_metrics(out, result)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -13,6 +11,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+from sb3_initsets.experiments.compare import compare_runs, load_run  # noqa: E402  (moved there)
 
 __all__ = ["plot_run", "compare_runs", "load_run"]
 
@@ -97,67 +97,3 @@ def plot_run(result: Any, domain: Any) -> list[Path]:
     plt.close(fig)
     paths.append(out / "maps.png")
     return paths
-
-
-def load_run(run_dir: str | Path) -> dict[str, Any]:
-    d = json.loads((Path(run_dir) / "metrics.json").read_text())
-    d["dir"] = str(run_dir)
-    return d
-
-
-def _band(curves: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    n = min(len(c) for c in curves)
-    a = np.stack([c[:n] for c in curves])
-    mean = a.mean(axis=0)
-    half = 1.96 * a.std(axis=0, ddof=1) / np.sqrt(len(a)) if len(a) > 1 else np.zeros_like(mean)
-    return mean, half
-
-
-def compare_runs(run_dirs: Sequence[str | Path], out_dir: str | Path) -> str:
-    """Overlay runs grouped by method: mean and 95% confidence band over seeds.
-
-    Writes compare_accuracy.png, compare_size.png and compare.csv into ``out_dir``; returns the
-    final-episode table as text.
-    """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    groups: dict[str, list[dict[str, Any]]] = defaultdict(list)
-    for r in run_dirs:
-        run = load_run(r)
-        groups[run["config"]["method"]].append(run)
-    lines = [f"{'method':22s} {'seeds':>5s} {'accuracy':>16s} {'true size':>16s}"]
-    rows = []
-    for key, ylabel, fname in [
-        ("overall_accuracy", "accuracy over S0 x O", "compare_accuracy.png"),
-        ("overall_true_size", "true initiation-set size", "compare_size.png"),
-    ]:
-        fig, ax = plt.subplots(figsize=(6.5, 4))
-        for method, runs in groups.items():
-            mean, half = _band([np.array(r[key]) for r in runs])
-            ep = np.arange(len(mean))
-            ax.plot(ep, mean, label=f"{method} (n={len(runs)})")
-            ax.fill_between(ep, mean - half, mean + half, alpha=0.2)
-        ax.set(xlabel="episode", ylabel=ylabel, ylim=(-0.02, 1.02))
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(out / fname, dpi=110)
-        plt.close(fig)
-    for method, runs in groups.items():
-        acc, acc_h = _band([np.array(r["overall_accuracy"]) for r in runs])
-        size, size_h = _band([np.array(r["overall_true_size"]) for r in runs])
-
-        def ci(h: float, n: int = len(runs)) -> str:
-            return f" ± {h:.3f}" if n > 1 else " " * 8  # no band from a single seed
-
-        lines.append(
-            f"{method:22s} {len(runs):5d} {acc[-1]:9.3f}{ci(acc_h[-1])} {size[-1]:9.3f}{ci(size_h[-1])}"
-        )
-        rows.append((method, len(runs), acc[-1], acc_h[-1], size[-1], size_h[-1], acc.mean()))
-    with open(out / "compare.csv", "w") as f:
-        f.write(
-            "method,seeds,final_accuracy,final_accuracy_ci95,final_true_size,final_true_size_ci95,mean_accuracy_over_episodes\n"
-        )
-        for r in rows:
-            f.write(",".join(str(v) for v in r) + "\n")
-    return "\n".join(lines)

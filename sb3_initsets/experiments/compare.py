@@ -1,0 +1,168 @@
+"""``initsets compare``: aggregate runs by method with rliable, plot and tabulate.
+
+Runs are grouped by method (and bonus scale, when set); runs on different envs are different
+tasks. The score of a run on a curve (``overall_accuracy`` ...) is its last episode's value; the
+curves keep their episodes. See :mod:`sb3_initsets.experiments.stats` for the estimators.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections import defaultdict
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sb3_initsets.experiments import stats
+
+__all__ = ["load_run", "method_label", "collect_scores", "compare_runs", "DEFAULT_METRICS"]
+
+DEFAULT_METRICS = {
+    "overall_accuracy": "accuracy over S0 x O",
+    "overall_true_size": "true initiation-set size",
+}
+_SHORT = {"overall_accuracy": "accuracy", "overall_true_size": "true size"}
+
+
+def load_run(run_dir: str | Path) -> dict[str, Any]:
+    d = json.loads((Path(run_dir) / "metrics.json").read_text())
+    d["dir"] = str(run_dir)
+    return d
+
+
+def method_label(config: Mapping[str, Any]) -> str:
+    """``method``, with `` c=<bonus>`` when the run set a bonus scale."""
+    bonus = (config.get("learner_kwargs") or {}).get("bonus_scale")
+    return config["method"] if bonus is None else f"{config['method']} c={bonus:g}"
+
+
+def collect_scores(
+    runs: Sequence[Mapping[str, Any]], key: str
+) -> tuple[dict[str, np.ndarray], list[str]]:
+    """``{label: [runs, tasks, episodes]}`` of curve ``key`` and the task (env) names.
+
+    Every (method, task) cell keeps its first ``min`` runs by seed so the array is rectangular
+    (rliable's stratified bootstrap needs it), and every run its first ``min`` episodes.
+    """
+    cells: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
+    for r in sorted(runs, key=lambda r: r["config"].get("seed", 0)):
+        if key not in r:
+            raise ValueError(f"{r['dir']}/metrics.json has no {key!r}; it has {sorted(r)}")
+        cells[method_label(r["config"])][r["config"].get("env_id", "")].append(r[key])
+    tasks = sorted({t for c in cells.values() for t in c})
+    out = {}
+    for label, by_task in cells.items():
+        missing = [t for t in tasks if t not in by_task]
+        if missing:
+            raise ValueError(
+                f"method {label!r} has no runs on {missing}: give every method runs on every env"
+            )
+        n = min(len(v) for v in by_task.values())
+        T = min(len(c) for v in by_task.values() for c in v)
+        out[label] = np.array(
+            [[np.asarray(by_task[t][i][:T], dtype=np.float64) for t in tasks] for i in range(n)]
+        )
+    return out, tasks
+
+
+def compare_runs(
+    run_dirs: Sequence[str | Path],
+    out_dir: str | Path,
+    *,
+    metrics: Mapping[str, str] | None = None,
+    reps: int = 2000,
+    seed: int = 0,
+) -> str:
+    """Aggregate runs with rliable; write CSVs and plots into ``out_dir``; return the table.
+
+    Files: ``compare.csv`` (IQM and mean of the last episode with 95% CIs per method and
+    metric), ``compare_poi.csv`` (probability of improvement per ordered pair),
+    ``compare_profiles.csv``, ``compare_curves.csv`` (mean and IQM per episode with CIs), and
+    ``compare_<metric>.png`` curves (mean over runs with its 95% band, as before),
+    ``compare_aggregates.png``, ``compare_poi.png``, ``compare_profiles.png``.
+    """
+    from sb3_initsets.experiments import compare_plots
+
+    metrics = dict(metrics or DEFAULT_METRICS)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = [load_run(r) for r in run_dirs]
+    taus = np.linspace(0.0, 1.0, 51)
+    agg_rows, poi_rows, prof_rows, curve_rows = [], [], [], []
+    results: dict[str, dict[str, Any]] = {}
+    for key in metrics:
+        curves3, tasks = collect_scores(runs, key)
+        final = {k: v[:, :, -1] for k, v in curves3.items()}
+        res = {
+            "tasks": tasks,
+            "n": {k: v.shape[0] for k, v in final.items()},
+            "agg": stats.aggregates(final, reps=reps, seed=seed),
+            "poi": stats.probability_of_improvement(final, reps=reps, seed=seed),
+            "profiles": stats.performance_profiles(final, taus, reps=reps, seed=seed),
+            "curves": stats.curves(curves3, reps=reps, seed=seed),
+        }
+        results[key] = res
+        for m, a in res["agg"].items():
+            agg_rows.append(
+                [m, key, res["n"][m], len(tasks)]
+                + [f for s in ("iqm", "mean") for f in (a[s].value, a[s].lo, a[s].hi)]
+            )
+        for (x, y), iv in res["poi"].items():
+            poi_rows.append([x, y, key, iv.value, iv.lo, iv.hi])
+        for m, prof in res["profiles"].items():
+            prof_rows += [[m, key, t, iv.value, iv.lo, iv.hi] for t, iv in zip(taus, prof)]
+        for m, c in res["curves"].items():
+            for ep, (mu, q) in enumerate(zip(c["mean"], c["iqm"])):
+                curve_rows.append([m, key, ep, mu.value, mu.lo, mu.hi, q.value, q.lo, q.hi])
+    _csv(
+        out / "compare.csv",
+        ["method", "metric", "runs", "tasks"]
+        + [f"{s}{e}" for s in ("iqm", "mean") for e in ("", "_lo", "_hi")],
+        agg_rows,
+    )
+    _csv(out / "compare_poi.csv", ["x", "y", "metric", "p_x_better", "lo", "hi"], poi_rows)
+    _csv(
+        out / "compare_profiles.csv", ["method", "metric", "tau", "fraction", "lo", "hi"], prof_rows
+    )
+    _csv(
+        out / "compare_curves.csv",
+        ["method", "metric", "episode", "mean", "mean_lo", "mean_hi", "iqm", "iqm_lo", "iqm_hi"],
+        curve_rows,
+    )
+    compare_plots.plot_all(results, metrics, taus, out)
+    return _table(results, metrics, reps, seed)
+
+
+def _csv(path: Path, header: list[str], rows: list[list]) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(rows)
+
+
+def _table(results: dict[str, dict[str, Any]], metrics: Mapping[str, str], reps, seed) -> str:
+    first = next(iter(results.values()))
+    lines = [
+        f"last episode, over {len(first['tasks'])} task(s); [95% CI]: stratified bootstrap, "
+        f"{reps} resamples, seed {seed}"
+    ]
+    head = f"{'method':24s} {'runs':>4s}"
+    for key in metrics:
+        name = _SHORT.get(key, key)
+        head += f"  {('IQM ' + name):>22s}  {('mean ' + name):>22s}"
+    lines.append(head)
+    for m in first["agg"]:
+        row = f"{m:24s} {first['n'][m]:4d}"
+        for key in metrics:
+            a = results[key]["agg"][m]
+            row += f"  {a['iqm']!s:>22s}  {a['mean']!s:>22s}"
+        lines.append(row)
+    head_key = next(iter(metrics))
+    if results[head_key]["poi"]:
+        lines.append(f"\nprobability of improvement, {_SHORT.get(head_key, head_key)}: P(X > Y)")
+        for (x, y), iv in results[head_key]["poi"].items():
+            lines.append(f"  {x + ' > ' + y:44s} {iv!s}")
+    return "\n".join(lines)

@@ -1,0 +1,331 @@
+"""Grids of experiment runs on Ray Tune (``initsets sweep``).
+
+A sweep is a list of :class:`Trial`: one registered experiment's config per grid point (method x
+seed x bonus scale x env) and the out dir of that run under the sweep's directory. Ray Tune runs
+them as a grid search whose trainable calls the experiment's own run function on the trial's out
+dir, so a trial writes exactly what a direct run writes. Tune does the scheduling (one CPU per
+trial), failure isolation (a failed trial is reported, the others go on) and the bookkeeping of
+each invocation under ``DIR/_tune``. A rerun of the same sweep submits only the trials whose
+results are not complete on disk; an interrupted trial continues from its run's own checkpoint.
+
+Ray is the ``sweep`` extra and is imported only by :func:`run_sweep` (not by a dry run).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gym_options.errors import require, suggest
+from sb3_initsets.experiments.registry import ExperimentRunner, get_experiment
+
+__all__ = [
+    "Trial",
+    "SweepError",
+    "SweepReport",
+    "plan_trials",
+    "trial_done",
+    "check_settings",
+    "run_sweep",
+    "format_plan",
+]
+
+
+class SweepError(ValueError):
+    """A sweep refused before anything started."""
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One run of a sweep: its name, the experiment's full config (as a dict) and its out dir."""
+
+    name: str
+    config: dict[str, Any]
+    out_dir: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "config": self.config, "out_dir": self.out_dir}
+
+
+@dataclass
+class SweepReport:
+    trials: list[Trial]
+    skipped: list[str] = field(default_factory=list)
+    """Trials already complete on disk (not run again)."""
+    finished: list[str] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)
+    """Trial name -> its error."""
+    seconds: float = 0.0
+
+
+def _set_dotted(d: dict[str, Any], key: str, value: Any) -> None:
+    *head, last = key.split(".")
+    for k in head:
+        d[k] = dict(d.get(k) or {})
+        d = d[k]
+    d[last] = value
+
+
+def plan_trials(
+    experiment: str | ExperimentRunner,
+    base: Mapping[str, Any] | None,
+    out: str | os.PathLike,
+    *,
+    methods: Sequence[str],
+    seeds: Sequence[int],
+    bonuses: Sequence[float] | None = None,
+    envs: Sequence[str] | None = None,
+    base_for: Any = None,
+) -> list[Trial]:
+    """Every grid point as a :class:`Trial`, each config validated by the experiment's class.
+
+    ``base`` holds the settings shared by all trials; ``base_for(method, seed, env) -> dict``
+    (the CLI's flag parser) may build them per point instead. ``bonuses`` apply to the
+    ``optimistic-`` methods only (the others have no bonus); several ``envs`` put each env's
+    trials under ``out/<env>/``. Trials are named ``<method>[-c<bonus>]-seed<k>``.
+    """
+    runner = get_experiment(experiment) if isinstance(experiment, str) else experiment
+    known = runner.method_names()
+    for m in methods:
+        if m not in known:
+            raise SweepError(
+                f"Unknown method {m!r} for {runner.name}; choose from {list(known)}."
+                f"{suggest(m, known)}"
+            )
+    for b in bonuses or ():
+        if not b >= 0:
+            raise SweepError(f"bonus scale must be >= 0, got {b}; the paper's grid is 0.05 .. 1.0")
+    if bonuses and runner.bonus_key is None:
+        raise SweepError(f"{runner.name} has no bonus scale: drop --bonus")
+    if len(set(seeds)) != len(seeds) or len(set(methods)) != len(methods):
+        raise SweepError(f"repeated grid values in methods {list(methods)} / seeds {list(seeds)}")
+    cls = runner.config_class()
+    root = Path(out).resolve()
+    trials = []
+    for env in envs or [None]:
+        for m in methods:
+            scales = bonuses if bonuses and m.startswith("optimistic") else [None]
+            for b in scales:
+                for s in seeds:
+                    try:
+                        d = dict(base_for(m, s, env) if base_for else (base or {}))
+                        d.update(method=m, seed=int(s))
+                        if env is not None:
+                            d["env_id"] = env
+                        if b is not None:
+                            _set_dotted(d, runner.bonus_key, float(b))
+                        cfg = cls.from_dict(d)
+                    except (TypeError, ValueError) as e:
+                        raise SweepError(f"grid point method={m} seed={s} env={env}: {e}") from e
+                    name = f"{m}{'' if b is None else f'-c{b:g}'}-seed{s}"
+                    where = root / env / name if envs and len(envs) > 1 else root / name
+                    cd = json.loads(json.dumps(asdict(cfg)))  # as config.json holds it
+                    trials.append(Trial(str(where.relative_to(root)), cd, str(where)))
+    return trials
+
+
+def trial_done(trial: Trial) -> bool:
+    """The trial's ``metrics.json`` holds all its episodes under the same settings."""
+    path = Path(trial.out_dir) / "metrics.json"
+    if not path.exists():
+        return False
+    try:
+        m = json.loads(path.read_text())
+    except json.JSONDecodeError:  # cut off mid-write
+        return False
+    return m.get("config") == trial.config and m.get("episodes_done") == trial.config.get(
+        "episodes"
+    )
+
+
+def check_settings(out: str | os.PathLike, experiment: str, trials: Sequence[Trial]) -> Path:
+    """Write ``out/sweep.json``, or refuse when it holds another sweep's settings."""
+    path = Path(out) / "sweep.json"
+    want = {"experiment": experiment, "trials": {t.name: t.config for t in trials}}
+    if path.exists():
+        have = json.loads(path.read_text())
+        if have != want:
+            why = []
+            if have.get("experiment") != experiment:
+                why.append(f"experiment {have.get('experiment')!r} (now {experiment!r})")
+            old, new = have.get("trials", {}), want["trials"]
+            if set(old) != set(new):
+                gone, extra = sorted(set(old) - set(new)), sorted(set(new) - set(old))
+                why.append(f"trials only there: {gone}; trials only now: {extra}")
+            for n in sorted(set(old) & set(new)):
+                diff = {
+                    k: (old[n].get(k), new[n].get(k))
+                    for k in set(old[n]) | set(new[n])
+                    if old[n].get(k) != new[n].get(k)
+                }
+                if diff:
+                    why.append(f"{n}: {diff} (there, now)")
+                    break
+            raise SweepError(
+                f"{out} holds a different sweep ({'; '.join(why)}). Rerun it with its own "
+                "settings to resume it, or use another --out (or delete that directory)."
+            )
+    return path
+
+
+def _check_address(address: str, timeout: float = 3.0) -> None:
+    """Fail within ``timeout`` seconds when a ``[ray://]host:port`` address does not answer."""
+    if address == "auto":
+        return  # ray.init(address="auto") itself fails at once when no local cluster runs
+    hostport = address.removeprefix("ray://")
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit():
+        raise SweepError(f"--address {address!r} is not 'auto', 'host:port' or 'ray://host:port'")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as e:
+        raise SweepError(
+            f"cannot reach a Ray cluster at --address {address!r} ({e}). Start one there "
+            "(`ray start --head`), fix the address, or leave --address out for a local Ray."
+        ) from None
+
+
+def _trainable(config: dict[str, Any]) -> None:
+    """Tune's trainable: the experiment's own run function on the trial's out dir."""
+    from ray import tune
+
+    t = config["trial"]
+    runner = get_experiment(config["experiment"])
+    cfg = runner.config_class().from_dict(t["config"])
+    tb = config.get("tensorboard")
+    runner.run_function()(
+        cfg,
+        t["out_dir"],
+        resume=True,
+        progress=False,
+        tensorboard=None if tb is None else str(Path(tb) / t["name"]),
+    )
+    m = json.loads((Path(t["out_dir"]) / "metrics.json").read_text())
+    tune.report({k: m[k][-1] for k in runner.metrics if m.get(k)})
+
+
+def _start_ray(address: str | None, cpus: int | None) -> Any:
+    ray = require("ray", "sweep")
+    if address is not None:
+        _check_address(address)
+        try:
+            ray.init(address=address, configure_logging=False, log_to_driver=False)
+        except ConnectionError as e:
+            raise SweepError(
+                f"no Ray cluster at --address {address!r} ({e}); start one with "
+                "`ray start --head` or leave --address out for a local Ray"
+            ) from None
+        return ray
+    # Local workers import the same sb3_initsets as this process (a worktree, not the install).
+    root = str(Path(__file__).resolve().parents[2])
+    path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
+    ray.init(
+        num_cpus=cpus,
+        include_dashboard=False,
+        configure_logging=False,
+        log_to_driver=False,
+        runtime_env={"env_vars": {"PYTHONPATH": path}},
+    )
+    return ray
+
+
+def run_sweep(
+    experiment: str,
+    trials: Sequence[Trial],
+    out: str | os.PathLike,
+    *,
+    address: str | None = None,
+    cpus: int | None = None,
+    tensorboard: str | os.PathLike | None = None,
+    log: Any = print,
+) -> SweepReport:
+    """Run the trials not yet complete on Ray Tune, one CPU each; report what happened.
+
+    ``address``: an existing cluster (``auto``, ``host:port`` or ``ray://host:port``; the
+    cluster's Python must have initsets installed); None starts a local Ray with ``cpus`` CPUs.
+    """
+    if cpus is not None and cpus < 1:
+        raise SweepError(f"--cpus must be >= 1, got {cpus}")
+    out = Path(out).resolve()
+    settings = check_settings(out, experiment, trials)
+    report = SweepReport(list(trials))
+    todo = [t for t in trials if not trial_done(t)]
+    report.skipped = [t.name for t in trials if t not in todo]
+    if report.skipped:
+        log(f"{len(report.skipped)} trial(s) already complete, not run again")
+    if not todo:
+        return report
+    t0 = time.perf_counter()
+    ray = _start_ray(address, cpus)
+    out.mkdir(parents=True, exist_ok=True)
+    settings.write_text(
+        json.dumps({"experiment": experiment, "trials": {t.name: t.config for t in trials}})
+    )
+    try:
+        report.finished, report.failed = _fit(experiment, todo, out, tensorboard, log)
+    finally:
+        ray.shutdown()
+    report.seconds = time.perf_counter() - t0
+    return report
+
+
+def _fit(experiment, todo, out: Path, tensorboard, log) -> tuple[list[str], dict[str, str]]:
+    from ray import tune
+
+    class _Log(tune.Callback):
+        def on_trial_complete(self, iteration, trials, trial, **info):
+            log(f"done    {trial.config['trial']['name']}")
+
+        def on_trial_error(self, iteration, trials, trial, **info):
+            log(f"FAILED  {trial.config['trial']['name']} (details at the end)")
+
+    safe = {t.name: t.name.replace("/", "_") for t in todo}
+    tuner = tune.Tuner(
+        tune.with_resources(_trainable, {"cpu": 1}),
+        param_space={
+            "experiment": experiment,
+            "tensorboard": None if tensorboard is None else str(Path(tensorboard).resolve()),
+            "trial": tune.grid_search([t.as_dict() for t in todo]),
+        },
+        tune_config=tune.TuneConfig(
+            trial_name_creator=lambda tr: safe[tr.config["trial"]["name"]],
+            trial_dirname_creator=lambda tr: safe[tr.config["trial"]["name"]],
+        ),
+        run_config=tune.RunConfig(
+            name=time.strftime("sweep-%Y%m%d-%H%M%S"),
+            storage_path=str(out / "_tune"),
+            verbose=0,
+            callbacks=[_Log()],
+        ),
+    )
+    log(f"running {len(todo)} trial(s) on Ray Tune")
+    grid = tuner.fit()
+    finished, failed = [], {}
+    for r in grid:
+        name = r.config["trial"]["name"]
+        if r.error is None:
+            finished.append(name)
+        else:
+            failed[name] = _short_error(r.error)
+    return finished, failed
+
+
+def _short_error(err: BaseException) -> str:
+    """The original exception's type and message, without Ray's wrapping traceback."""
+    cause = getattr(err, "cause", None) or err.__cause__ or err
+    text = f"{type(cause).__name__}: {cause}".strip()
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    return lines[-1] if len(lines) > 3 else " ".join(lines)
+
+
+def format_plan(trials: Iterable[Trial]) -> str:
+    rows = [f"{'trial':36s} {'state':9s} out dir"]
+    for t in trials:
+        rows.append(f"{t.name:36s} {'done' if trial_done(t) else 'to run':9s} {t.out_dir}")
+    return "\n".join(rows)

@@ -211,9 +211,10 @@ def _trainable(config: dict[str, Any]) -> None:
 
 
 def _start_ray(address: str | None, cpus: int | None) -> Any:
-    ray = require("ray", "sweep")
     if address is not None:
         _check_address(address)
+    ray = require("ray", "sweep")
+    if address is not None:
         try:
             ray.init(address=address, configure_logging=False, log_to_driver=False)
         except ConnectionError as e:
@@ -223,16 +224,26 @@ def _start_ray(address: str | None, cpus: int | None) -> Any:
             ) from None
         return ray
     # Local workers import the same sb3_initsets as this process (a worktree, not the install).
+    # Ray renices its workers by +15 by default: on a busy machine they then starve. Trials run
+    # at this process's priority instead (a user's `nice` still applies).
+    os.environ.setdefault("RAY_worker_niceness", "0")
     root = str(Path(__file__).resolve().parents[2])
     path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
-    ray.init(
-        num_cpus=cpus,
-        include_dashboard=False,
-        configure_logging=False,
-        log_to_driver=False,
-        runtime_env={"env_vars": {"PYTHONPATH": path}},
-    )
-    return ray
+    for attempt in (1, 2):
+        try:
+            ray.init(
+                num_cpus=cpus,
+                include_dashboard=False,
+                configure_logging=False,
+                log_to_driver=False,
+                runtime_env={"env_vars": {"PYTHONPATH": path}},
+            )
+            return ray
+        except Exception as e:  # Ray gives its raylet 30 s to register, too short on a busy host
+            if "timed out during startup" not in str(e) or attempt == 2:
+                raise
+            ray.shutdown()
+    raise AssertionError("unreachable")
 
 
 def run_sweep(

@@ -215,7 +215,7 @@ def test_cli_accuracy_and_compare(tmp_path, capsys) -> None:
         == 0
     )
     out = capsys.readouterr().out
-    assert "random" in out and "±" in out  # two seeds: a band
+    assert "random" in out and "IQM accuracy" in out  # rliable aggregates over the two seeds
     for f in ["compare_accuracy.png", "compare_size.png", "compare.csv"]:
         assert (tmp_path / "cmp" / f).exists()
 

@@ -79,7 +79,9 @@ def test_out_dir_of_another_sweep_is_refused(tmp_path, monkeypatch) -> None:
         json.dumps({"experiment": "accuracy", "trials": {t.name: t.config for t in trials}})
     )
     monkeypatch.setitem(sys.modules, "ray", None)
-    with pytest.raises(SystemExit, match=r"holds a different sweep.*trials only now.*another --out"):
+    with pytest.raises(
+        SystemExit, match=r"holds a different sweep.*trials only now.*another --out"
+    ):
         cli_main(_sweep_args(out))
 
 

@@ -224,7 +224,10 @@ def _sweep(args: argparse.Namespace) -> int:
         print(f"FAILED {name}: {err}")
     done = [t.out_dir for t in trials if sw.trial_done(t)]
     if done:
-        print(compare_runs(done, Path(args.out) / "compare", metrics=runner.metrics))
+        try:
+            print(compare_runs(done, Path(args.out) / "compare", metrics=runner.metrics))
+        except ValueError as e:  # e.g. a failed trial left a method without runs on an env
+            print(f"no comparison: {e}")
         print(f"per-trial results in {args.out}/<trial>/, comparison in {args.out}/compare/")
     return 1 if rep.failed else 0
 

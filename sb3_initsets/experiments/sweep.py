@@ -196,7 +196,7 @@ def _trainable(config: dict[str, Any]) -> None:
     from ray import tune
 
     t = config["trial"]
-    runner = get_experiment(config["experiment"])
+    runner = ExperimentRunner(**config["runner"])  # also one registered only in the driver
     cfg = runner.config_class().from_dict(t["config"])
     tb = config.get("tensorboard")
     runner.run_function()(
@@ -300,7 +300,7 @@ def _fit(experiment, todo, out: Path, tensorboard, log) -> tuple[list[str], dict
     tuner = tune.Tuner(
         tune.with_resources(_trainable, {"cpu": 1}),
         param_space={
-            "experiment": experiment,
+            "runner": asdict(get_experiment(experiment)),
             "tensorboard": None if tensorboard is None else str(Path(tensorboard).resolve()),
             "trial": tune.grid_search([t.as_dict() for t in todo]),
         },

@@ -33,7 +33,7 @@ def test_dry_run_lists_trials_and_starts_nothing(tmp_path, capsys, monkeypatch) 
     monkeypatch.setitem(sys.modules, "ray", None)  # any `import ray` now raises ImportError
     out = tmp_path / "sw"
     argv = _sweep_args(out, "--dry-run", "--bonus", "0.1", "0.5")
-    argv[4:6] = ["random", "optimistic-gvf"]
+    argv[3:5] = ["random", "optimistic-gvf"]
     assert cli_main(argv) == 0
     text = capsys.readouterr().out
     names = ["random-seed0", "random-seed1"] + [

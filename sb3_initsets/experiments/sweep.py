@@ -224,8 +224,8 @@ def _start_ray(address: str | None, cpus: int | None) -> Any:
             ) from None
         return ray
     # Local workers import the same sb3_initsets as this process (a worktree, not the install).
-    # Ray renices its workers by +15 by default: on a busy machine they then starve. Trials run
-    # at this process's priority instead (a user's `nice` still applies).
+    # Ray can renice its workers (its worker_niceness setting); trials should run at this
+    # process's priority (a user's `nice` still applies), not below it.
     os.environ.setdefault("RAY_worker_niceness", "0")
     root = str(Path(__file__).resolve().parents[2])
     path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)

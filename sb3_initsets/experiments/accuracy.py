@@ -32,6 +32,7 @@ from gym_options.errors import suggest
 from sb3_initsets.common.rundir import RunDir, RunMismatchError
 from sb3_initsets.experiments.policy import GoalPolicy
 from sb3_initsets.experiments.rollouts import BatchRollouts, Trajectory
+from sb3_initsets.experiments.tblog import decision_scalars, open_tensorboard
 
 __all__ = [
     "AccuracyConfig",
@@ -426,6 +427,7 @@ def run_accuracy(
     progress: bool = True,
     learner: InitiationLearnerLike | None = None,
     policy_act: Callable[[dict[str, np.ndarray], int], np.ndarray] | None = None,
+    tensorboard: str | os.PathLike | None = None,
 ) -> AccuracyResult:
     """Run Algorithm 1 and write its results to ``out_dir`` (when given).
 
@@ -444,6 +446,8 @@ def run_accuracy(
         learner: inject an initiation learner (default: built from ``cfg.method``).
         policy_act: inject a policy ``(obs_batch, episode) -> actions`` instead of training one
             (tests use a known controller; nothing is then trained).
+        tensorboard: a directory for TensorBoard scalars per episode (see
+            :func:`sb3_initsets.experiments.tblog.decision_scalars`); not part of the settings.
     """
     # validation first, cheapest first: nothing expensive is built for a run that cannot go
     if policy_act is None:
@@ -506,6 +510,7 @@ def run_accuracy(
     s0_arr = np.array([s for s, _ in pairs], dtype=np.int64)
     ivf_policy = policy.act_on if policy is not None else None
 
+    tb = open_tensorboard(tensorboard)
     bar = _progress(range(start_ep, cfg.episodes), progress, desc=f"{cfg.method} seed {cfg.seed}")
     for ep in bar:
         x = np.zeros(len(pairs), dtype=bool)
@@ -585,9 +590,13 @@ def run_accuracy(
                     cfg, domain.option_names, X[: ep + 1], Y[: ep + 1], valid=valid, train=history
                 ),
             )
+        if tb is not None:
+            tb.scalars(ep, decision_scalars(X[ep], Y[ep], domain.option_names, stats, valid))
         if hasattr(bar, "set_postfix"):
             bar.set_postfix(acc=f"{(x == y).mean():.3f}", size=f"{y.mean():.3f}")
 
+    if tb is not None:
+        tb.close()
     result = AccuracyResult(cfg, domain.option_names, X, Y, out, valid=valid, train=history)
     if run is not None:
         result.checkpoint_bytes, result.checkpoint_seconds = run.last_size, run.last_write_s

@@ -52,7 +52,9 @@ def test_four_rooms_maps(tmp_path) -> None:
     from sb3_initsets.experiments.accuracy import AccuracyConfig, run_accuracy
 
     mod = load("render_four_rooms_maps")
-    cfg = AccuracyConfig(method="random", episodes=1, policy_updates=0, env_kwargs={"horizon": 5})
+    cfg = AccuracyConfig(
+        method="random", episodes=1, start_state_stride=4, env_kwargs={"horizon": 5}
+    )
     run_accuracy(cfg, tmp_path / "run", progress=False)
     config, X, Y = mod.load_decisions(tmp_path / "run")
     img = np.asarray(mod.draw_maps(config, X, Y))

@@ -16,7 +16,7 @@ from sb3_initsets.experiments import accuracy as A
 from sb3_initsets.experiments.accuracy import AccuracyConfig, run_accuracy
 
 ENV = "InitSet-FourRooms-Symbolic-v0"
-TINY = ["--episodes", "1", "--horizon", "5", "--policy-updates", "0", "--n-envs", "0"]
+TINY = ["--episodes", "1", "--horizon", "5", "--n-envs", "0"]
 
 
 @pytest.mark.parametrize(
@@ -26,7 +26,7 @@ TINY = ["--episodes", "1", "--horizon", "5", "--policy-updates", "0", "--n-envs"
         (["--episodes", "0"], "argument --episodes: must be >= 1, got 0"),
         (["--n-envs", "-5"], "argument --n-envs: must be >= 0, got -5"),
         (["--horizon", "0"], "argument --horizon: must be >= 1, got 0"),
-        (["--policy-updates", "-1"], "argument --policy-updates: must be >= 0, got -1"),
+        (["--preset", "fast"], "argument --preset: invalid choice: 'fast'"),
         (["--seed", "x"], "argument --seed: expected an integer, got 'x'"),
         (["--checkpoint-every", "2", "--no-checkpoint"], "not allowed with argument"),
     ],
@@ -90,8 +90,7 @@ def test_fewer_episodes_than_held_is_refused_and_files_stay(tmp_path) -> None:
         method="random",
         episodes=3,
         env_kwargs={"horizon": 5},
-        policy_updates=0,
-        ivf_updates=0,
+        start_state_stride=13,
         n_envs=0,
     )
     run_accuracy(cfg, tmp_path, progress=False)
@@ -124,9 +123,9 @@ def test_ctrl_c_exits_130_with_a_resume_hint_and_resumes(tmp_path, monkeypatch, 
 
 def test_bad_config_values_are_refused() -> None:
     with pytest.raises(
-        ValueError, match=re.escape("policy_updates must be an integer >= 0, got -1")
+        ValueError, match=re.escape("ivf_updates_min must be an integer >= 0, got -1")
     ):
-        AccuracyConfig(policy_updates=-1)
+        AccuracyConfig(ivf_updates_min=-1, ivf_updates_max=0)
     with pytest.raises(ValueError, match=re.escape("epsilon_end must be in [0, 1], got 2")):
         AccuracyConfig(epsilon_end=2)
 

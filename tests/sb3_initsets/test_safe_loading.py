@@ -123,9 +123,7 @@ def test_experiment_checkpoint_payload_is_refused(tmp_path) -> None:
         method="binary",
         episodes=1,
         env_kwargs={"horizon": 5},
-        policy_updates=0,
-        ivf_updates=0,
-        her_k=0,
+        start_state_stride=26,
         policy_kwargs={"buffer_size": 1000, "net_arch": [8]},
     )
     run_accuracy(cfg, tmp_path / "run", progress=False)

@@ -20,7 +20,7 @@ def _policy(view: gym.Env, agent: str, **kw) -> GoalPolicy:
         view.action_space,
         view.unwrapped.goal_reached,
         agent=agent,
-        her_k=2,
+        her="final",
         buffer_size=64,  # small: the ring wraps around within the test
         learning_starts=8,
         batch_size=8,

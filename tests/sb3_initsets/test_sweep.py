@@ -16,7 +16,7 @@ from sb3_initsets.cli import main as cli_main
 from sb3_initsets.experiments import sweep as sw
 
 # 260 start states x 4 options, H = 10, 2 episodes: a few seconds a trial.
-TINY = ["--episodes", "2", "--horizon", "10", "--policy-updates", "10"]
+TINY = ["--episodes", "2", "--horizon", "10"]
 FILES = ["metrics.csv", "metrics.json", "config.json"]
 
 

@@ -22,7 +22,7 @@ def _scalars(log_dir) -> dict[str, list[tuple[int, float]]]:
 def test_accuracy_run_writes_the_named_scalars(tmp_path) -> None:
     out, tb = tmp_path / "run", tmp_path / "tb"
     argv = ["accuracy", "--method", "gvf", "--episodes", "2", "--horizon", "10"]
-    argv += ["--policy-updates", "20", "--n-envs", "0", "--out", str(out), "--tensorboard", str(tb)]
+    argv += ["--n-envs", "0", "--out", str(out), "--tensorboard", str(tb)]
     assert cli_main(argv) == 0
     sc = _scalars(tb)
     options = ["accuracy", "true_size", "predicted_size"]

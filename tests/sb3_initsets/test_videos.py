@@ -72,7 +72,7 @@ def test_pick_pairs_takes_a_success_and_a_failure_per_option() -> None:
 def test_accuracy_flag_writes_videos_at_the_chosen_episodes(tmp_path) -> None:
     from sb3_initsets.cli import main as cli_main
 
-    args = ["accuracy", "--method", "random", "--episodes", "2", "--policy-updates", "0"]
+    args = ["accuracy", "--method", "random", "--episodes", "2"]
     args += ["--horizon", "6", "--videos", "2", "--out", str(tmp_path)]
     assert cli_main(args) == 0
     assert not (tmp_path / "videos" / "episode_001").exists()

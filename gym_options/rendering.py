@@ -37,7 +37,9 @@ __all__ = [
 ]
 
 #: the headless backends tried, in order.
-BACKENDS = ("egl", "osmesa")
+# OSMesa first: on CPU-only machines Mesa's software EGL passes the device probe but can then
+# fail to choose a config (EGL_NOT_INITIALIZED under pytest-xdist workers, measured here)
+BACKENDS = ("osmesa", "egl")
 INSTALL_HINT = (
     "offscreen MuJoCo rendering needs EGL or OSMesa; on Debian/Ubuntu run "
     "`apt-get install libosmesa6` (software rendering, any machine) or install your GPU "

@@ -182,7 +182,7 @@ def _int_at_least(lo: int):
     return parse
 
 
-def _add_run_args(p: argparse.ArgumentParser, *, preset: str) -> None:
+def _add_run_args(p: argparse.ArgumentParser, *, preset: str, env: bool = True) -> None:
     from sb3_initsets.experiments.accuracy import PRESETS
 
     p.add_argument(
@@ -192,9 +192,10 @@ def _add_run_args(p: argparse.ArgumentParser, *, preset: str) -> None:
         help="named protocol preset (paper: the authors' 84x84 setting; cpu: symbolic, sized "
         "for 2 cores; quick: the README's main job)",
     )
-    p.add_argument(
-        "--env", default=None, help="registered options env with start states (None: preset's)"
-    )
+    if env:  # the sweep takes several envs with its own --env
+        p.add_argument(
+            "--env", default=None, help="registered options env with start states (None: preset's)"
+        )
     p.add_argument(
         "--episodes", type=_int_at_least(1), default=None, help="sweeps (None: the preset's)"
     )
@@ -248,7 +249,7 @@ _TB_HELP = "write TensorBoard scalars per episode into this directory (the sweep
 
 # --- initsets sweep -----------------------------------------------------------------------
 def _accuracy_sweep_args(p: argparse.ArgumentParser) -> None:
-    _add_run_args(p, episodes=30)
+    _add_run_args(p, preset="cpu", env=False)
     p.add_argument("--env", nargs="+", default=[DEFAULT_ENV], help="one or more envs (tasks)")
 
 

@@ -32,9 +32,11 @@ SCALE = 3
 
 def load_decisions(run: Path) -> tuple[dict, np.ndarray, np.ndarray]:
     """The run's config and its decisions X and outcomes Y, ``[episode, s0, option]``."""
+    from sb3_initsets.common.rundir import RunDir
+
     cfg = json.loads((run / "config.json").read_text())
-    with np.load(run / "checkpoint" / "decisions.npz") as z:
-        return cfg, z["X"], z["Y"]
+    state = RunDir(run, cfg, kind="accuracy").read_checkpoint()["state"]
+    return cfg, np.asarray(state["X"]), np.asarray(state["Y"])
 
 
 def draw_maps(cfg: dict, X: np.ndarray, Y: np.ndarray, *, episode: int = -1) -> Image.Image:

@@ -38,7 +38,10 @@ LATTICE = 0.25  # metres between the points the classifier is evaluated on
 
 
 def maze_domain(env_id: str, size: int) -> Any:
-    env = gym.make(env_id, render_mode="rgb_array", width=size, height=size)
+    try:
+        env = gym.make(env_id, render_mode="rgb_array", width=size, height=size)
+    except TypeError as e:  # a domain without a sized camera is no maze this script knows
+        raise TypeError(f"{env_id} is not a maze domain this script can draw: {e}") from e
     d = env.unwrapped
     missing = [m for m in REQUIRED if not hasattr(d, m)]
     if missing:

@@ -38,7 +38,7 @@ def test_accuracy_experiment(tmp_path) -> None:
             methods=["random", "binary"],
             episodes=1,
             out=str(tmp_path),
-            overrides={"env_kwargs": {"horizon": 5}, "policy_updates": 0, "ivf_updates": 0},
+            overrides={"env_kwargs": {"horizon": 5}, "start_state_stride": 13},
         )
     )
     assert "binary" in table and (tmp_path / "compare" / "compare_accuracy.png").exists()

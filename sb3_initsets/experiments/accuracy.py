@@ -198,7 +198,6 @@ class AccuracyConfig:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> AccuracyConfig:
         names = {f.name for f in fields(cls)}
-        d = {"protocol_version": 1, **d}  # files without the field predate versioning
         return cls(**{k: v for k, v in d.items() if k in names})
 
     @classmethod

@@ -285,9 +285,9 @@ def test_presets_and_protocol_refusals(tmp_path) -> None:
     run_accuracy(AccuracyConfig(env_id=ENV, agent="dqn", **small), tmp_path, progress=False)
     with pytest.raises(ValueError, match=re.escape('(agent: "dqn" there, "rainbow" now)')):
         run_accuracy(AccuracyConfig(env_id=ENV, agent="rainbow", **small), tmp_path, progress=False)
-    # settings of another protocol version (files that predate the field are version 1)
+    # settings of another protocol version are refused
     old = json.loads((tmp_path / "config.json").read_text())
-    old.pop("protocol_version")
+    old["protocol_version"] = 1
     with pytest.raises(
         ValueError, match="accuracy protocol version 1; this library runs version 2"
     ):

@@ -52,7 +52,7 @@ def test_help_shows_defaults(capsys) -> None:
     with pytest.raises(SystemExit):
         cli_main(["accuracy", "--help"])
     out = capsys.readouterr().out
-    assert "(default: 30)" in out and "(default: weighted)" in out
+    assert "(default: cpu)" in out and "(default: weighted)" in out
 
 
 def test_continuous_domain_refused_at_once_without_building_envs(monkeypatch, capsys) -> None:

@@ -34,14 +34,14 @@ def _feed(p: GoalPolicy, k: int) -> list[float | None]:
     losses = []
     for i in range(k):
         cells = [(1 + (i + j) % 5, 1 + j % 3) for j in range(5)]
-        p.add([make_traj(cells, goal=(5, 5), terminated=i % 2 == 0)])
-        losses.append(p.update(3, 1.0 - i / 10))
+        n = p.add([make_traj(cells, goal=(5, 5), terminated=i % 2 == 0)])
+        p.epsilon = 0.5
+        losses.append(p.on_appended(n).get("policy_loss"))
         p.act(
             {
                 "observation": np.zeros((4, 3), np.float32),
                 "desired_goal": np.zeros((4, 2), np.float32),
-            },
-            0.5,
+            }
         )
     return losses
 

@@ -136,7 +136,7 @@ def test_a_failed_trial_is_reported_and_the_others_finish(tmp_path) -> None:
     rep = sw.run_sweep("accuracy", [*good, bad], tmp_path, cpus=2, log=lambda *a: None)
     assert sorted(rep.finished) == ["gvf-seed0", "random-seed0"]
     assert list(rep.failed) == ["broken"]
-    assert "episodes must be >= 1, got 0" in rep.failed["broken"]
+    assert "episodes must be an integer >= 1, got 0" in rep.failed["broken"]
     assert all(sw.trial_done(t) for t in good)
 
 

@@ -19,15 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-METHODS = [
-    "binary",
-    "weighted",
-    "gvf",
-    "optimistic-binary",
-    "optimistic-weighted",
-    "optimistic-gvf",
-    "random",
-]
+from sb3_initsets.experiments.accuracy import METHODS as ALL_METHODS
+
+#: the results table's methods: every learner and the random guess ("always" learns nothing)
+METHODS = [m for m in ALL_METHODS if m != "always"]
 
 
 def _one(method: str, seed: int, out: str, preset: str, overrides: dict) -> str:

@@ -18,6 +18,7 @@ from gym_options.domain import OptionsDomain, OptionsEnv, find_domain
 from gym_options.errors import Error
 from gym_options.options import Option
 from gym_options.snapshots.base import Snapshot, SnapshotBackend
+from gym_options.task_episode import OptionRollout, TaskEpisode
 from gym_options.wrappers import (
     FixedSampler,
     OptionExecution,
@@ -37,6 +38,8 @@ __all__ = [
     "find_domain",
     "Snapshot",
     "SnapshotBackend",
+    "TaskEpisode",
+    "OptionRollout",
     "OptionExecution",
     "OptionsMDP",
     "TaskSampler",
@@ -48,6 +51,12 @@ __all__ = [
 ]
 
 _VIEW = WrapperSpec("OptionExecution", "gym_options.wrappers.option_execution:OptionExecution", {})
+#: the mazes' view reports the paper's -1 / 0 task reward (HER relabels with the same convention).
+_NEGATIVE_VIEW = WrapperSpec(
+    "OptionExecution",
+    "gym_options.wrappers.option_execution:OptionExecution",
+    {"reward_type": "negative"},
+)
 
 #: id -> (entry point, kwargs)
 _ENVS: dict[str, tuple[str, dict]] = {
@@ -62,6 +71,11 @@ _ENVS: dict[str, tuple[str, dict]] = {
         "gym_options.domains.ant_maze:AntMediumMazeEnv",
         {"eval_mode": True},
     ),
+    "InitSet-PointMediumMaze-v0": ("gym_options.domains.point_maze:PointMediumMazeEnv", {}),
+    "InitSet-PointMediumMaze-Eval-v0": (
+        "gym_options.domains.point_maze:PointMediumMazeEnv",
+        {"eval_mode": True},
+    ),
     "InitSet-Door-v0": ("gym_options.domains.manipulation:DoorEnv", {}),
     "InitSet-Lever-v0": ("gym_options.domains.manipulation:LeverEnv", {}),
     "InitSet-Slide-v0": ("gym_options.domains.manipulation:SlideEnv", {}),
@@ -71,7 +85,8 @@ ENV_IDS: tuple[str, ...] = tuple(_ENVS)
 
 for _id, (_entry, _kwargs) in _ENVS.items():
     if _id not in registry:
-        register(_id, entry_point=_entry, kwargs=_kwargs, additional_wrappers=(_VIEW,))
+        _view = _NEGATIVE_VIEW if "MediumMaze" in _id else _VIEW
+        register(_id, entry_point=_entry, kwargs=_kwargs, additional_wrappers=(_view,))
 
 
 def make(env_id: str, **kwargs):  # noqa: ANN201 - returns gym.Env

@@ -7,6 +7,8 @@ this contract:
 - ``options`` (list of :class:`~gym_options.options.Option`), ``add_option(option)``;
 - ``start_states`` (list of :class:`~gym_options.snapshots.Snapshot`, may be empty);
 - ``goal_space`` (a Box) and ``achieved_goal()``, ``goal_reached(achieved, desired)`` (vectorised);
+- ``observation()``: the current state's observation, as ``reset``/``step`` last returned it
+  (goal samplers and skill chaining read the state between steps);
 - ``get_state()`` / ``set_state(snapshot)`` and ``reset(options={"start_state": i or snapshot})``;
 - ``failed()`` (e.g. a lost life: the rollout ends as a failure) and ``state_key()`` (a hashable
   key for count-based bonuses).
@@ -52,6 +54,13 @@ class OptionsDomain:
     def goal_reached(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
         """Vectorised success test over the last axis; returns bool (scalar or array)."""
         raise NotImplementedError
+
+    def observation(self) -> Any:
+        """The current state's observation (equal to what the last ``reset``/``step`` returned)."""
+        raise NotImplementedError(
+            f"{type(self).__name__} does not implement observation(); options domains return "
+            "their current observation there (see gym_options.domain)"
+        )
 
     def _capture(self) -> Any:
         raise NotImplementedError
@@ -280,6 +289,10 @@ class OptionsEnv(gym.Wrapper, OptionsDomain, gym.utils.RecordConstructorArgs):
 
     def failed(self) -> bool:
         return bool(self._failure_fn(self.env.unwrapped)) if self._failure_fn else False
+
+    def observation(self) -> Any:
+        """The simulator's current observation, through the backend (``backend.observe``)."""
+        return self.backend.observe(self.env)
 
     def _capture(self) -> Any:
         return self.backend.capture(self.env)

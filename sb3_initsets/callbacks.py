@@ -102,6 +102,16 @@ class _OptionCallback(BaseCallback):
         self.state_keys = list(self.state_space.spaces)
         self.n_options = n_options_of(self.model.get_env(), self._owner)
 
+    def add_option(self) -> int:
+        """Follow an option added to the env at run time; returns its index."""
+        if not hasattr(self, "n_options"):
+            raise RuntimeError(
+                f"{self._owner}.add_option: the callback is not set up yet; add options to the "
+                "env before learn() (the callback reads their number at the start)"
+            )
+        self.n_options += 1
+        return self.n_options - 1
+
     def _last_obs(self) -> dict[str, np.ndarray]:
         if getattr(self.model, "_vec_normalize_env", None) is not None:
             return self.model._last_original_obs
@@ -367,6 +377,12 @@ class InitiationClassifierCallback(_OptionCallback):
             if dones[i]:
                 states = {k: np.stack([s[k] for s in self._ep_states[i]]) for k in self.state_keys}
                 o = self._ep_option[i]
+                if o >= len(self.classifiers):
+                    raise ValueError(
+                        f"InitiationClassifierCallback: a rollout of option {o}, but the callback "
+                        f"knows {len(self.classifiers)} options; call callback.add_option() when "
+                        "you add an option to the env"
+                    )
                 self.classifiers[o].add_rollout(states, self._ep_goal[i], bool(info["is_success"]))
                 self._dirty.add(o)
                 self._ep_states[i], self._ep_goal[i] = [], None
@@ -374,6 +390,22 @@ class InitiationClassifierCallback(_OptionCallback):
                 if self.n_rollouts % self.refit_every == 0:
                     self.refit()
         return True
+
+    def add_option(self) -> int:
+        """Add a classifier for an option the env gained at run time; returns its index.
+
+        Call it after ``add_option`` on the env's domain (before the option's first rollout).
+        """
+        o = super().add_option()
+        self.classifiers.append(
+            InitiationClassifier(
+                self.state_space,
+                self.goal_space,
+                device=self.model.device,
+                **self.classifier_kwargs,
+            )
+        )
+        return o
 
     def refit(self) -> dict[str, float]:
         """Refit the classifiers of options with new examples; log and return mean stats."""

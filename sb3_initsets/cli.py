@@ -4,6 +4,7 @@ initsets accuracy --env InitSet-FourRooms-Symbolic-v0 --method weighted --episod
 initsets compare runs/* --out runs/compare
 initsets main            # the README's main job: binary vs weighted vs gvf on FourRooms
 initsets demo            # ground truth: BFS and random controllers from every start state
+initsets dsc --env InitSet-PointMediumMaze-v0 --method weighted --episodes 100 --seed 0 --out runs/dsc
 """
 
 from __future__ import annotations
@@ -136,6 +137,46 @@ def _add_run_args(p: argparse.ArgumentParser, *, episodes: int) -> None:
     )
 
 
+def _dsc(args: argparse.Namespace) -> int:
+    import json
+
+    from sb3_initsets.skill_chaining.experiment import run_dsc
+
+    overrides = json.loads(args.set) if args.set else None
+    dsc = run_dsc(
+        args.env,
+        args.method,
+        args.episodes,
+        args.seed,
+        args.out,
+        preset=args.preset,
+        overrides=overrides,
+        progress=not args.no_progress,
+        resume=not args.no_resume,
+        checkpoint_every=args.checkpoint_every,
+    )
+    ev = [r for r in dsc.history if r["kind"] == "eval"]
+    last = ", ".join(str(int(r["success"])) for r in ev[-5:])
+    print(f"{args.env} {args.method} seed {args.seed}: {len(dsc.chain)} options, last evals [{last}]")
+    print(f"results in {args.out}")
+    return 0
+
+
+def _add_dsc_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("dsc", help="robust deep skill chaining (appendix B.3) on a maze")
+    p.add_argument("--env", default="InitSet-PointMediumMaze-v0")
+    p.add_argument("--method", choices=["binary", "weighted"], default="weighted")
+    p.add_argument("--episodes", type=int, default=150, help="training episodes (warm-up included)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="run directory (resumed if it holds a checkpoint)")
+    p.add_argument("--preset", choices=["paper", "cpu"], default="paper")
+    p.add_argument("--set", default=None, help='JSON overrides of DSCConfig, e.g. \'{"gestation": 10}\'')
+    p.add_argument("--checkpoint-every", type=int, default=10)
+    p.add_argument("--no-resume", action="store_true")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=_dsc)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from sb3_initsets.experiments.accuracy import METHODS
 
@@ -176,6 +217,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--seed", type=int, default=0)
     demo.set_defaults(func=_demo)
+    _add_dsc_parser(sub)
     return p
 
 

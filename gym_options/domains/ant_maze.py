@@ -428,6 +428,9 @@ class AntMediumMazeEnv(gym.Env, OptionsDomain):
             {"task_success": success},
         )
 
+    def observation(self) -> np.ndarray:
+        return self._observe()
+
     def _observe(self) -> np.ndarray:
         o = self.ant._get_obs()  # qpos, qvel (+ contact forces), MuJoCo frame, float64
         o[0], o[1] = o[0] + OFFSET, OFFSET - o[1]

@@ -208,6 +208,9 @@ class FourRoomsEnv(gym.Env, OptionsDomain):
                 self.agent_pos = (x, y)
         return self._observe(), 0.0, False, False, {}
 
+    def observation(self) -> np.ndarray:
+        return self._observe()
+
     def _observe(self) -> np.ndarray:
         x, y = self.agent_pos
         if self.obs_type == "symbolic":

@@ -354,6 +354,9 @@ class MontezumaRevengeEnv(gym.Env, OptionsDomain):
         self._restored_rgb = None
         return stack.copy(), float(reward), ale.game_over(), False, {}
 
+    def observation(self) -> np.ndarray:
+        return self.frame_stack.copy()
+
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None

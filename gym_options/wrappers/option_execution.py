@@ -87,7 +87,7 @@ class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
         )
         self.option = 0
         self.start_state: int = -1
-        self.goal = domain.options[0].sample_goal(np.random.default_rng(0))
+        self.goal = np.zeros(domain.goal_space.shape, np.float32)  # set by every reset
         self._horizon = 1
         self._t = 0
 
@@ -118,7 +118,7 @@ class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
         obs, info = self.env.reset(options={"start_state": s} if s is not None else None)
         option = d.options[o]
         goal = options.get("goal")
-        goal = option.sample_goal(rng) if goal is None else self._check_goal(goal)
+        goal = option.sample_goal(rng, d) if goal is None else self._check_goal(goal)
         self.option, self.goal = o, goal
         self.start_state = int(info.get("start_state", -1))
         self._horizon = self.horizon_override or option.horizon

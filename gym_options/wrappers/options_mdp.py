@@ -116,7 +116,7 @@ class OptionsMDP(gym.Wrapper, gym.utils.RecordConstructorArgs):
         d = self.domain
         o = int(action)
         option = d.options[o]
-        goal = option.sample_goal(d.np_random)
+        goal = option.sample_goal(d.np_random, d)
         obs = self._obs
         ret, discount, k = 0.0, 1.0, 0
         terminated = truncated = success = False

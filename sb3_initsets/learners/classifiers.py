@@ -271,6 +271,62 @@ class InitiationClassifier:
         n = next(iter(o.values())).shape[0]
         self.add(o, np.asarray(goal, np.float32), np.full(n, bool(success)))
 
+    def positive_examples(self) -> tuple[Any, np.ndarray]:
+        """The stored positives ``(states, goals)`` (copies; states as an array, or a dict)."""
+        obs, goals = self.positives.get()
+        obs = {k: v.copy() for k, v in obs.items()}
+        return (obs[SINGLE] if self.keys == [SINGLE] else obs), goals.copy()
+
+    def negative_examples(self) -> tuple[Any, np.ndarray]:
+        """The stored negatives ``(states, goals)`` (copies)."""
+        obs, goals = self.negatives.get()
+        obs = {k: v.copy() for k, v in obs.items()}
+        return (obs[SINGLE] if self.keys == [SINGLE] else obs), goals.copy()
+
+    def positives_inside(self, threshold: float = 0.75) -> tuple[Any, np.ndarray]:
+        """The positives the classifier itself places inside ``P(s in I_o) > threshold`` (the
+        pessimistic region by default: skill chaining draws its subgoals from them)."""
+        if not 0.0 <= threshold <= 1.0:
+            raise ValueError(f"threshold must be in [0, 1], got {threshold}")
+        obs, goals = self.positives.get()
+        if len(goals) == 0:
+            return self.positive_examples()
+        arg = obs[SINGLE] if self.keys == [SINGLE] else obs
+        keep = self.predict_proba(arg) > threshold
+        kept = {k: v[keep].copy() for k, v in obs.items()}
+        return (kept[SINGLE] if self.keys == [SINGLE] else kept), goals[keep].copy()
+
+    def sample_positives(
+        self, n: int, rng: np.random.Generator, *, threshold: float = 0.75
+    ) -> tuple[Any, np.ndarray]:
+        """``n`` positives drawn uniformly (with replacement) from :meth:`positives_inside`.
+
+        Raises:
+            ValueError: no positive example lies inside the region.
+        """
+        obs, goals = self.positives_inside(threshold)
+        if len(goals) == 0:
+            raise ValueError(
+                f"no positive example has P(s in I_o) > {threshold}: record successful "
+                "rollouts (and fit) before sampling"
+            )
+        idx = rng.integers(len(goals), size=int(n))
+        if isinstance(obs, dict):
+            return {k: v[idx] for k, v in obs.items()}, goals[idx]
+        return obs[idx], goals[idx]
+
+    def reset_parameters(self) -> None:
+        """Forget the fit: fresh network weights and optimizer (drawn from this classifier's
+        RNG, so a seeded classifier refits reproducibly); the examples are kept."""
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(int(self.rng.integers(2**31 - 1)))
+            self.net = GoalValueNet(
+                self.observation_space, goal_dim=0, n_out=1, net_arch=self._kwargs["net_arch"]
+            )
+        self.net.to(self.device)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=self._kwargs["learning_rate"])
+        self.trained = False
+
     # -- training ------------------------------------------------------------------------
     def can_fit(self) -> bool:
         """Both classes have examples (the reference implementation's condition)."""
@@ -297,8 +353,13 @@ class InitiationClassifier:
             w = w * class_balance(labels)
         return obs, labels, w.astype(np.float32)
 
-    def fit(self, value_fn: ValueFn | None = None) -> dict[str, float]:
+    def fit(
+        self, value_fn: ValueFn | None = None, *, from_scratch: bool = False
+    ) -> dict[str, float]:
         """Refit on the stored examples (``epochs`` passes of ``batch_size`` minibatches).
+
+        ``from_scratch=True`` first resets the network (:meth:`reset_parameters`), as robust
+        skill chaining does after every episode; by default the fit warm-starts.
 
         Returns ``{}`` until both classes have examples, else ``loss`` (mean over minibatches),
         ``accuracy`` (on the training examples, after fitting), ``n_positive``, ``n_negative``.
@@ -306,6 +367,8 @@ class InitiationClassifier:
         if not self.can_fit():
             return {}
         obs, labels, w = self.example_weights(value_fn)
+        if from_scratch:
+            self.reset_parameters()
         n = len(labels)
         obs_t = {k: torch.as_tensor(v, device=self.device) for k, v in obs.items()}
         y_t = torch.as_tensor(labels, device=self.device, dtype=torch.float32)

@@ -72,6 +72,12 @@ class InitiationDecision:
             raise ValueError(f"option {bad} is out of range 0..{self.n_options - 1}")
         return o
 
+    def add_option(self) -> int:
+        """Add an option (in its gestation period) at run time; returns its index."""
+        self.rollouts = np.append(self.rollouts, np.int64(0))
+        self.n_options += 1
+        return self.n_options - 1
+
     def record(self, option: int, n: int = 1) -> None:
         """Count ``n`` finished rollouts of ``option`` (ends its gestation eventually)."""
         if not 0 <= int(option) < self.n_options:

@@ -171,6 +171,30 @@ class InitiationLearner:
         self._pending = 0
         self.n_rollouts = 0
 
+    def add_option(self) -> int:
+        """Add an option at run time (skill chaining creates them); returns its index.
+
+        The new option starts in its gestation period with no counts; with a classifier
+        method it gets a fresh classifier (seeded like the others), the shared IVF is reused.
+        """
+        o = self.decision.add_option()
+        if self.optimism.add_option() != o:
+            raise RuntimeError("InitiationLearner: the decision and the optimism disagree")
+        if self.method in ("binary", "weighted"):
+            ckw = dict(self._config["classifier_kwargs"])
+            ckw.setdefault("reweight", "none" if self.method == "binary" else "negatives")
+            seed = self._config["seed"]
+            self.classifiers.append(
+                InitiationClassifier(
+                    self.observation_space,
+                    self.goal_space,
+                    **{"seed": None if seed is None else seed + 1 + o, **ckw},
+                )
+            )
+        self.n_options = self.decision.n_options
+        self._config["n_options"] = self.n_options
+        return o
+
     # -- deciding ------------------------------------------------------------------------
     def _check(
         self, obs: Any, goals: np.ndarray, options: np.ndarray

@@ -76,6 +76,11 @@ class CountBonus:
             raise ValueError(f"option {bad} is out of range 0..{self.n_options - 1}")
         return o
 
+    def add_option(self) -> int:
+        """Add an option (no visits yet) at run time; returns its index."""
+        self.n_options += 1
+        return self.n_options - 1
+
     def count(self, keys: Sequence[Hashable], options: Iterable[int] | int) -> None:
         """N(key_i, option_i) += 1 for every i."""
         for k, o in zip(keys, self._options(options, len(keys)).tolist()):
@@ -134,6 +139,14 @@ class Optimism:
     @property
     def scale(self) -> float:
         return self.counts.scale
+
+    @property
+    def n_options(self) -> int:
+        return self.counts.n_options
+
+    def add_option(self) -> int:
+        """Add an option at run time (its counts start at 0); returns its index."""
+        return self.counts.add_option()
 
     def keys_of(self, obs: Any, keys: Sequence[Hashable] | None) -> list[Hashable]:
         if keys is not None:

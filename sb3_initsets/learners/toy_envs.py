@@ -131,6 +131,9 @@ class SlipperyChainEnv(gym.Env, OptionsDomain):
         o[self.pos] = 1.0
         return o
 
+    def observation(self) -> np.ndarray:
+        return self._obs()
+
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -243,6 +246,9 @@ class PointMassEnv(gym.Env, OptionsDomain):
         if s.shape != (self.dim,):
             raise ValueError(f"point-mass state must have shape ({self.dim},), got {s.shape}")
         self.pos = np.clip(s, -1.0, 1.0).astype(np.float32)
+
+    def observation(self) -> np.ndarray:
+        return self.pos.copy()
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

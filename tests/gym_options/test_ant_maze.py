@@ -222,7 +222,7 @@ def test_runtime_option_with_custom_termination() -> None:
     obs, info = env.reset(seed=0, options={"option": "east_of_x3", "start_state": 1})  # (4, 0)
     assert info["option"] == 1 and 3 <= obs["desired_goal"][0] <= 5
     obs, r, term, trunc, info = env.step(zero)
-    assert (r, term, trunc, info["is_success"]) == (1.0, True, False, True)
+    assert (r, term, trunc, info["is_success"]) == (0.0, True, False, True)  # gym.make: -1 / 0
     env.reset(options={"option": 1, "start_state": 0})  # (0, 0): never east of x = 3 in 4 steps
     outs = [env.step(zero) for _ in range(4)]
     assert not any(o[4]["is_success"] for o in outs) and outs[-1][3]

@@ -419,6 +419,9 @@ class ManipulationDomain(gym.Env, OptionsDomain):
         truncated = self._t >= self.horizon
         return self._observe(), float(reward), bool(success or reason), bool(truncated), info
 
+    def observation(self) -> np.ndarray:
+        return self._observe()
+
     def _observe(self) -> np.ndarray:
         d = self._d
         eef = d.site_xpos[self._eef_site]

@@ -1,0 +1,196 @@
+"""Settings of robust deep skill chaining, with the paper's preset and a CPU-sized one.
+
+``PAPER`` follows appendix Table 1 and the authors' code (abagaria/hrl, branch
+``abagaria/initiation``); ``CPU`` keeps every rule and changes only sizes, so a run fits a
+2-core machine (the fields that differ are listed in :data:`CPU_DIFFERENCES`).
+
+Classes:
+    DSCConfig: every setting, validated.
+
+Constants:
+    PRESETS: ``{"paper": PAPER, "cpu": CPU}``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from gym_options.errors import suggest
+
+__all__ = ["DSCConfig", "PAPER", "CPU", "PRESETS", "CPU_DIFFERENCES", "METHODS", "SAMPLING"]
+
+#: how initiation classifiers are trained: plain, or weighted by the IVF (Equation 1).
+METHODS = ("binary", "weighted")
+#: reachability subgoal sampling: p ~ IVF + 1e-6 ("sum"), the argmax, or a softmax over IVF.
+SAMPLING = ("sum", "argmax", "softmax")
+
+
+@dataclass(frozen=True)
+class DSCConfig:
+    """Every setting of :class:`~sb3_initsets.skill_chaining.RobustDSC`."""
+
+    #: "binary" or "weighted" initiation classifiers.
+    method: str = "weighted"
+    #: "negatives" (Eq. 1 on negatives, positives weight 1: the runs the authors plotted) or "both".
+    reweight: str = "negatives"
+    #: primitive steps of one task episode (the shared budget of all its options).
+    episode_steps: int = 1000
+    #: option timeout H.
+    option_horizon: int = 200
+    #: random-action episodes (from the task start) before learning starts.
+    warmup_episodes: int = 5
+    #: every this many training episodes starts at the task start (others: the domain's
+    #: random collision-free starts); an evaluation episode follows every this many episodes.
+    task_start_every: int = 10
+    eval_every: int = 10
+    #: evaluation episodes act with exploration (as the reference does); they never feed learners.
+    eval_explore: bool = True
+    #: successful rollouts an option needs before it leaves gestation (initiates everywhere).
+    gestation: int = 5
+    optimistic_threshold: float = 0.5
+    pessimistic_threshold: float = 0.75
+    #: success radius of subgoals; None: the domain's own ``goal_reached`` test.
+    goal_tolerance: float | None = None
+    #: option epsilon-greedy: ``epsilon_explore`` until ``epsilon_hits`` goal hits, then ``epsilon``.
+    epsilon_explore: float = 0.8
+    epsilon: float = 0.2
+    epsilon_hits: int = 3
+    #: positives of a success: its start state and its last ``positive_tail`` states.
+    positive_tail: int = 50
+    subgoal_sampling: str = "sum"
+    #: softmax temperature over IVF values (``subgoal_sampling="softmax"``).
+    softmax_temperature: float = 1.0
+    # -- the shared goal-conditioned TD3 (UVFA) --------------------------------------------
+    net_arch: tuple[int, ...] = (256, 256)
+    learning_rate: float = 3e-4
+    batch_size: int = 256
+    buffer_size: int = 1_000_000
+    tau: float = 5e-3
+    gamma: float = 0.99
+    target_policy_noise: float = 0.2
+    target_noise_clip: float = 0.5
+    policy_delay: int = 2
+    action_noise: float = 0.1
+    #: TD3 gradient steps per primitive step (the reference: 2, one per stored copy).
+    updates_per_step: float = 2.0
+    # -- the IVF ------------------------------------------------------------------------
+    ivf_net_arch: tuple[int, ...] = (256, 256)
+    ivf_learning_rate: float = 1e-4
+    ivf_batch_size: int = 32
+    ivf_buffer_size: int = 100_000
+    ivf_prioritized: bool = True
+    #: IVF TD updates per task-episode step, run once at the end of the episode.
+    ivf_updates_per_step: float = 1.0
+    # -- the initiation classifiers -------------------------------------------------------
+    classifier_net_arch: tuple[int, ...] = (128, 128)
+    classifier_epochs: int = 3
+    classifier_batch_size: int = 128
+    classifier_learning_rate: float = 1e-3
+    #: a classifier is refit (from scratch) only with more examples than this, both classes.
+    classifier_min_examples: int = 128
+    #: examples kept per class and option.
+    classifier_max_examples: int = 10_000
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(
+                f"Unknown method {self.method!r}; choose from {list(METHODS)}."
+                f"{suggest(str(self.method), METHODS)}"
+            )
+        if self.reweight not in ("negatives", "both"):
+            raise ValueError(f"reweight must be 'negatives' or 'both', got {self.reweight!r}")
+        if self.subgoal_sampling not in SAMPLING:
+            raise ValueError(
+                f"Unknown subgoal_sampling {self.subgoal_sampling!r}; choose from "
+                f"{list(SAMPLING)}.{suggest(str(self.subgoal_sampling), SAMPLING)}"
+            )
+        if self.goal_tolerance is not None and not self.goal_tolerance > 0:
+            raise ValueError(
+                f"goal_tolerance must be > 0 (or None for the domain's own test), got "
+                f"{self.goal_tolerance!r}"
+            )
+        for name in (
+            "episode_steps",
+            "option_horizon",
+            "task_start_every",
+            "eval_every",
+            "batch_size",
+            "buffer_size",
+            "policy_delay",
+            "ivf_batch_size",
+            "ivf_buffer_size",
+            "classifier_epochs",
+            "classifier_batch_size",
+            "classifier_max_examples",
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name} must be a positive int, got {v!r}")
+        for name in ("warmup_episodes", "gestation", "epsilon_hits", "positive_tail"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"{name} must be an int >= 0, got {v!r}")
+        for name in ("optimistic_threshold", "pessimistic_threshold", "epsilon", "epsilon_explore"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {v!r}")
+        for name in ("updates_per_step", "ivf_updates_per_step", "action_noise"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.softmax_temperature <= 0:
+            raise ValueError(f"softmax_temperature must be > 0, got {self.softmax_temperature}")
+
+    def replace(self, **changes: Any) -> DSCConfig:
+        """A copy with ``changes`` (unknown names are refused with a suggestion)."""
+        names = [f.name for f in dataclasses.fields(self)]
+        for k in changes:
+            if k not in names:
+                raise ValueError(f"Unknown DSCConfig setting {k!r}.{suggest(k, names)}")
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able settings (tuples as lists)."""
+        return {
+            k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> DSCConfig:
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        kw = {k: tuple(v) if isinstance(v, list) and k != "extra" else v for k, v in d.items()}
+        unknown = [k for k in kw if k not in fields]
+        if unknown:
+            raise ValueError(f"Unknown DSCConfig setting {unknown[0]!r}")
+        return cls(**kw)
+
+
+#: appendix Table 1 and the reference code.
+PAPER = DSCConfig()
+
+#: the same rules at CPU size; see CPU_DIFFERENCES.
+CPU = PAPER.replace(
+    episode_steps=500,
+    option_horizon=100,
+    eval_every=5,
+    net_arch=(64, 64),
+    batch_size=64,
+    buffer_size=200_000,
+    updates_per_step=0.25,
+    ivf_net_arch=(64, 64),
+    ivf_updates_per_step=0.1,
+    classifier_net_arch=(64, 64),
+    classifier_epochs=2,
+    classifier_max_examples=3_000,
+)
+
+#: field -> (paper value, cpu value), for documentation and the run's metadata.
+CPU_DIFFERENCES: dict[str, tuple[Any, Any]] = {
+    f.name: (getattr(PAPER, f.name), getattr(CPU, f.name))
+    for f in dataclasses.fields(DSCConfig)
+    if getattr(PAPER, f.name) != getattr(CPU, f.name)
+}
+
+PRESETS: dict[str, DSCConfig] = {"paper": PAPER, "cpu": CPU}

@@ -368,7 +368,8 @@ class RobustDSC:
             "kind": kind,
             "task_start": bool(task_start),
             "success": bool(ep.task_success),
-            "return": float(-ep.steps + (1 if ep.task_success else 0)),
+            # -1 per step, 0 on the step that reaches the goal (none when s_0 is already there)
+            "return": float(-ep.steps + (1 if ep.task_success and ep.steps else 0)),
             "steps": int(ep.steps),
             "n_options": len(self.chain),
             "executed": executed,

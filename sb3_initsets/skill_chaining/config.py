@@ -172,11 +172,11 @@ PAPER = DSCConfig()
 
 #: the same rules at CPU size; see CPU_DIFFERENCES.
 CPU = PAPER.replace(
-    episode_steps=500,
+    episode_steps=400,
     option_horizon=100,
     eval_every=5,
     net_arch=(64, 64),
-    batch_size=64,
+    batch_size=128,
     buffer_size=200_000,
     updates_per_step=0.25,
     ivf_net_arch=(64, 64),

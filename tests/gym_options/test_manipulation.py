@@ -71,6 +71,7 @@ def test_observation_matches_simulator(view: gym.Env) -> None:
     handle = data.site_xpos[d.sim_env.handle_site_id]
     np.testing.assert_allclose(obs[OBS_LAYOUT["handle_to_eef"]], handle - eef, atol=1e-6)
     assert np.all(obs[OBS_LAYOUT["touch"]] > 0), "both finger pads feel the handle at a start state"
+    np.testing.assert_array_equal(d.observation(), obs)  # the public current-observation accessor
 
 
 def test_all_start_states_grasp_the_handle_without_collisions(view: gym.Env) -> None:

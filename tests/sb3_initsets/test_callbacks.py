@@ -204,3 +204,23 @@ def test_bad_setups_raise_clear_errors(tmp_path):
         ValueError, match=re.escape("bootstrap='ivf' needs a Discrete action space")
     ):
         TD3("MultiInputPolicy", make_point_mass()).learn(10, callback=IVFCallback(bootstrap="ivf"))
+
+
+def test_callbacks_follow_options_added_at_run_time(tmp_path):
+    env = make_point_mass(goal_tolerance=0.5)
+    model = _model(TD3, env, tmp_path, learning_starts=100)
+    ivf_cb = IVFCallback(ivf_kwargs={"net_arch": (32,)})
+    clf_cb = InitiationClassifierCallback(ivf=ivf_cb, refit_every=3)
+    with pytest.raises(RuntimeError, match=re.escape("the callback is not set up yet")):
+        clf_cb.add_option()
+    model.learn(60, callback=[ivf_cb, clf_cb])
+    assert (ivf_cb.n_options, len(clf_cb.classifiers)) == (4, 4)
+    dom = env.unwrapped
+    from gym_options import Option
+
+    dom.add_option(Option("centre", goal=np.zeros(2, np.float32), horizon=30))
+    assert (ivf_cb.add_option(), clf_cb.add_option()) == (4, 4)
+    model.learn(300, callback=[ivf_cb, clf_cb], reset_num_timesteps=False)
+    c = clf_cb.classifiers[4]
+    assert c.n_positive + c.n_negative > 0  # rollouts of the new option reached its classifier
+    assert clf_cb.classifiers[0].reweight == c.reweight == "negatives"

@@ -125,3 +125,31 @@ def test_bad_inputs():
         TypeError, match=re.escape("InitiationClassifier goal_space must be a 1-D gymnasium Box")
     ):
         InitiationClassifier(BOX, spaces.Discrete(2))
+
+
+def test_positives_access_sampling_inside_the_region_and_refit_from_scratch():
+    clf = InitiationClassifier(spaces.Box(-1, 1, (1,)), spaces.Box(-1, 1, (1,)), seed=0)
+    x = np.linspace(-1, 1, 200, dtype=np.float32)[:, None]
+    clf.add(x, np.zeros((200, 1)), x[:, 0] > 0)
+    pos, goals = clf.positive_examples()
+    assert pos.shape == (100, 1) and (pos > 0).all() and goals.shape == (100, 1)
+    neg, _ = clf.negative_examples()
+    assert (neg <= 0).all() and len(neg) == 100
+    for _ in range(20):
+        clf.fit()
+    inside, _ = clf.positives_inside(0.75)
+    p = clf.predict_proba(pos)
+    assert len(inside) == int((p > 0.75).sum()) and 0 < len(inside) <= 100
+    assert (clf.predict_proba(inside) > 0.75).all()
+    draws, _ = clf.sample_positives(500, np.random.default_rng(0))
+    assert draws.shape == (500, 1) and np.isin(draws, inside).all()
+    before = clf.predict_proba(x).copy()
+    clf.fit(from_scratch=True)  # one short fit from fresh weights forgets the 20 above
+    assert not np.allclose(clf.predict_proba(x), before, atol=0.05)
+    clf.reset_parameters()
+    assert not clf.trained and np.allclose(clf.predict_proba(x), 0.5)  # 100/200 positives
+    with pytest.raises(ValueError, match=re.escape("threshold must be in [0, 1], got 2")):
+        clf.positives_inside(2)
+    empty = InitiationClassifier(spaces.Box(-1, 1, (1,)), spaces.Box(-1, 1, (1,)), seed=0)
+    with pytest.raises(ValueError, match=re.escape("no positive example has P(s in I_o) > 0.75")):
+        empty.sample_positives(1, np.random.default_rng(0))

@@ -141,3 +141,30 @@ def test_learner_errors():
         L.record_rollout(0, np.zeros((3, 3), np.float32), np.zeros(2), np.zeros(3, int), True)
     with pytest.raises(ValueError, match=re.escape("option 2 is out of range 0..1")):
         L.decide(np.zeros((1, 3), np.float32), np.zeros(2), np.array([2]))
+
+
+def test_options_added_at_run_time():
+    d = InitiationDecision(n_options=1, gestation=1)
+    d.record(0)
+    assert d.add_option() == 1 and d.n_options == 2
+    assert d.decide(np.array([0.1, 0.1]), np.array([0, 1])).tolist() == [False, True]  # 1: gestation
+    d.record(1)
+    assert d.decide(np.array([0.1, 0.9]), np.array([0, 1])).tolist() == [False, True]
+    L = InitiationLearner(
+        "weighted",
+        optimistic=True,
+        n_options=1,
+        observation_space=spaces.Box(0, 1, (3,)),
+        goal_space=spaces.Box(0, 1, (2,)),
+        action_space=spaces.Discrete(3),
+        gestation=1,
+        seed=0,
+    )
+    assert L.add_option() == 1 and L.n_options == 2 and len(L.classifiers) == 2
+    assert L.optimism.n_options == 2 and L.classifiers[1].reweight == "negatives"
+    obs = np.random.default_rng(0).random((4, 3), dtype=np.float32)
+    L.record_rollout(1, obs, np.zeros(2, np.float32), np.array([0, 1, 2]), success=True)
+    assert L.classifiers[1].n_positive == 3 and L.classifiers[0].n_positive == 0
+    assert L.optimism.counts.n([L.optimism.key_fn(obs[0])], [1]).tolist() == [1]
+    with pytest.raises(ValueError, match=re.escape("option 2 is out of range 0..1")):
+        L.record_rollout(2, obs, np.zeros(2, np.float32), np.array([0, 1, 2]), success=True)

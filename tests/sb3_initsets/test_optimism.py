@@ -74,3 +74,12 @@ def test_default_key():
         ("a", (2.0,)),
         ("b", (1.0,)),
     )
+
+
+def test_options_added_at_run_time_start_uncounted():
+    opt = Optimism(1, scale=0.5)
+    opt.count([(0,)], [0])
+    assert opt.add_option() == 1 and opt.n_options == 2
+    np.testing.assert_allclose(opt.bonus([(0,), (0,)], [0, 1]), [0.5 / np.sqrt(2), 0.5])
+    with pytest.raises(ValueError, match=re.escape("option 2 is out of range 0..1")):
+        opt.bonus([(0,)], [2])

@@ -9,7 +9,8 @@ Files written to ``out``:
 - ``eval_success.png``: evaluation success over training episodes;
 - ``initiation_map.png`` / ``initiation_map.npz``: every option's learned initiation set over
   the maze (xy of replay states, as in the paper's Figure 7), at the end;
-- ``checkpoint/``: the state to resume from (see :mod:`sb3_initsets.skill_chaining.resume`).
+- ``checkpoint/``: the state to resume from, a :class:`~sb3_initsets.common.rundir.RunDir`
+  checkpoint (pickle-free, atomic; see :mod:`sb3_initsets.skill_chaining.resume`).
 
 Functions:
     run_dsc: run (or resume) an experiment.
@@ -20,6 +21,7 @@ Functions:
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 from pathlib import Path
@@ -51,13 +53,17 @@ def _config(preset: str, method: str, overrides: dict[str, Any] | None) -> DSCCo
     return PRESETS[preset].replace(method=method, **(overrides or {}))
 
 
-def make_dsc(env_id: str, cfg: DSCConfig, seed: int) -> RobustDSC:
-    """Build RobustDSC on ``env_id`` (its ``-Eval`` twin gives the task start)."""
+def _check_env_id(env_id: str) -> None:
     import gym_options  # noqa: F401  (registers the ids)
 
     if env_id not in gym.registry:
         known = [k for k in gym.registry if k.startswith("InitSet-")]
         raise ValueError(f"Unknown env id {env_id!r}.{suggest(env_id, known)}")
+
+
+def make_dsc(env_id: str, cfg: DSCConfig, seed: int) -> RobustDSC:
+    """Build RobustDSC on ``env_id`` (its ``-Eval`` twin gives the task start)."""
+    _check_env_id(env_id)
     kw = {"max_episode_steps": cfg.episode_steps} if env_id in EVAL_IDS else {}
     env = gym.make(env_id, **kw)
     eval_env = gym.make(EVAL_IDS[env_id], **kw) if env_id in EVAL_IDS else None
@@ -82,22 +88,41 @@ def run_dsc(
     With ``resume`` and a checkpoint in ``out``, the run continues from it; the checkpoint's
     settings must match (else ``ValueError`` naming the first that differs).
     """
+    from sb3_initsets.common.rundir import RunDir
     from sb3_initsets.skill_chaining import resume as ckpt
 
     cfg = _config(preset, method, overrides)
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be a positive int, got {episodes!r}")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    meta = {"env_id": env_id, "method": method, "seed": seed, "preset": preset}
-    settings = {**meta, "config": cfg.to_dict()}
+    _check_env_id(env_id)
+    settings = {
+        "env_id": env_id,
+        "method": method,
+        "seed": seed,
+        "preset": preset,
+        "episodes": episodes,
+        "config": cfg.to_dict(),
+    }
+    run = RunDir(
+        out,
+        settings,
+        kind="dsc",
+        resume=resume,
+        extendable=("episodes",),
+        resume_hint="--no-resume",
+        out_hint="another --out",
+    )
+    out = run.path
     th.set_num_threads(1)
     dsc = make_dsc(env_id, cfg, seed)
     rows: list[dict[str, Any]] = []
-    if resume and ckpt.exists(out / "checkpoint"):
-        rows = ckpt.load(dsc, out / "checkpoint", settings)
+    if run.resume_step() is not None:
+        parts = run.read_checkpoint()
+        ckpt.restore(dsc, parts["state"])
+        rows = list(parts["rows"])
+        dsc.history = list(rows)
     else:
-        (out / "config.json").write_text(json.dumps(settings, indent=2))
+        run.write_config()
     bar = _progress(dsc.episodes, episodes, progress, f"dsc {method} seed {seed}")
     while dsc.episodes < episodes:
         new = dsc.learn(1)
@@ -106,11 +131,11 @@ def run_dsc(
             bar.update(1)
             bar.set_postfix(options=len(dsc.chain), success=int(new[0]["success"]))
         if dsc.episodes % checkpoint_every == 0 or dsc.episodes == episodes:
-            _write_rows(out, rows)
-            ckpt.save(dsc, out / "checkpoint", settings, rows)
+            _write_rows(run, rows)
+            run.write_checkpoint(dsc.episodes, {"state": ckpt.state(dsc), "rows": rows})
     if bar is not None:
         bar.close()
-    _write_rows(out, rows)
+    _write_rows(run, rows)
     plot_eval_curves({method: [rows]}, out / "eval_success.png", title=f"{env_id} seed {seed}")
     plot_initiation_map(dsc, out / "initiation_map.png", npz=out / "initiation_map.npz")
     return dsc
@@ -132,18 +157,15 @@ def _flat(row: dict[str, Any]) -> dict[str, Any]:
     return r
 
 
-def _write_rows(out: Path, rows: list[dict[str, Any]]) -> None:
+def _write_rows(run: Any, rows: list[dict[str, Any]]) -> None:
     keys = list(_FIXED) + sorted({k for r in rows for k in r if k not in _FIXED})
-    tmp = out / "episodes.csv.tmp"
-    with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys, restval="")
-        w.writeheader()
-        for r in rows:
-            w.writerow(_flat(r))
-    os.replace(tmp, out / "episodes.csv")
-    tmp = out / "episodes.jsonl.tmp"
-    tmp.write_text("".join(json.dumps(r) + "\n" for r in rows))
-    os.replace(tmp, out / "episodes.jsonl")
+    f = io.StringIO()
+    w = csv.DictWriter(f, fieldnames=keys, restval="", lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow(_flat(r))
+    run.write_text("episodes.csv", f.getvalue())
+    run.write_text("episodes.jsonl", "".join(json.dumps(r) + "\n" for r in rows))
 
 
 def read_rows(run_dir: str | os.PathLike) -> list[dict[str, Any]]:

@@ -13,6 +13,7 @@ from scipy import stats
 
 import gym_options  # noqa: F401  (registers the ids)
 from sb3_initsets.cli import main as cli_main
+from sb3_initsets.common.rundir import RunMismatchError
 from sb3_initsets.learners.classifiers import equation1_weights
 from sb3_initsets.learners.toy_envs import PointMassEnv, SlipperyChainEnv
 from sb3_initsets.skill_chaining import (
@@ -246,7 +247,7 @@ def test_same_seed_same_run_and_resume(tmp_path) -> None:  # noqa: ANN001
         assert (tmp_path / "a" / f).is_file(), f
     assert np.load(tmp_path / "a" / "initiation_map.npz")["xy"].shape[1] == 2
     with pytest.raises(
-        ValueError, match=re.escape("cannot resume") + ".*" + re.escape("config.method")
+        RunMismatchError, match=re.escape('method: "weighted" there, "binary" now')
     ):
         bad = [*common[:4], "binary", *common[5:]]
         cli_main([*bad, "--episodes", "5", "--out", str(tmp_path / "c")])

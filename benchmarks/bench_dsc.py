@@ -89,8 +89,10 @@ def main() -> None:
         ours.append(dsc(a.steps, a.net, a.batch, a.horizon, r))
         print(f"repeat {r}: TD3.learn+HER {base[-1]:.1f} steps/s, RobustDSC {ours[-1]:.1f} steps/s")
     b, d = float(np.median(base)), float(np.median(ours))
-    print(f"| net {a.net} batch {a.batch}, 1 update/step | TD3.learn+HER {b:.1f} | "
-          f"RobustDSC {d:.1f} | ratio {d / b:.2f}x |")
+    print(
+        f"| net {a.net} batch {a.batch}, 1 update/step | TD3.learn+HER {b:.1f} | "
+        f"RobustDSC {d:.1f} | ratio {d / b:.2f}x |"
+    )
 
 
 if __name__ == "__main__":

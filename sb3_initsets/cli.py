@@ -157,7 +157,9 @@ def _dsc(args: argparse.Namespace) -> int:
     )
     ev = [r for r in dsc.history if r["kind"] == "eval"]
     last = ", ".join(str(int(r["success"])) for r in ev[-5:])
-    print(f"{args.env} {args.method} seed {args.seed}: {len(dsc.chain)} options, last evals [{last}]")
+    print(
+        f"{args.env} {args.method} seed {args.seed}: {len(dsc.chain)} options, last evals [{last}]"
+    )
     print(f"results in {args.out}")
     return 0
 
@@ -170,7 +172,9 @@ def _add_dsc_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="run directory (resumed if it holds a checkpoint)")
     p.add_argument("--preset", choices=["paper", "cpu"], default="paper")
-    p.add_argument("--set", default=None, help='JSON overrides of DSCConfig, e.g. \'{"gestation": 10}\'')
+    p.add_argument(
+        "--set", default=None, help="JSON overrides of DSCConfig, e.g. '{\"gestation\": 10}'"
+    )
     p.add_argument("--checkpoint-every", type=int, default=10)
     p.add_argument("--no-resume", action="store_true")
     p.add_argument("--no-progress", action="store_true")

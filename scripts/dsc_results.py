@@ -56,8 +56,10 @@ def main() -> None:
     for method, rs in runs.items():
         n = min(len(eval_curve(r)[1]) for r in rs)
         ys = np.stack([eval_curve(r)[1][:n] for r in rs])
-        print(f"{method}: {len(rs)} runs, mean eval success over the first {n} evals per seed "
-              f"{ys.mean(1).round(3).tolist()}, overall {ys.mean():.3f}")
+        print(
+            f"{method}: {len(rs)} runs, mean eval success over the first {n} evals per seed "
+            f"{ys.mean(1).round(3).tolist()}, overall {ys.mean():.3f}"
+        )
 
 
 if __name__ == "__main__":

@@ -194,9 +194,7 @@ class SkillChain:
         t = self.pessimistic_threshold if pessimistic else self.optimistic_threshold
         return o.probability(obs) > t
 
-    def select(
-        self, obs: np.ndarray, goal_already_reached: Callable[[int], bool]
-    ) -> int:
+    def select(self, obs: np.ndarray, goal_already_reached: Callable[[int], bool]) -> int:
         """The policy over options: the first option in chain order whose optimistic (or
         pessimistic) initiation holds at ``obs`` and whose subgoal is not already reached;
         :data:`GLOBAL` when none qualifies."""

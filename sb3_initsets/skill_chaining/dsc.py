@@ -133,8 +133,7 @@ class RobustDSC:
             )
         else:
             self.goal_test = lambda a, g: (
-                np.linalg.norm(np.asarray(a, np.float32) - np.asarray(g, np.float32), axis=-1)
-                < tol
+                np.linalg.norm(np.asarray(a, np.float32) - np.asarray(g, np.float32), axis=-1) < tol
             )
         c = config
         self.agent = GoalTD3(
@@ -252,7 +251,9 @@ class RobustDSC:
                 s = np.asarray(dom.observation(), np.float32)[None]
                 return bool(self.chain.initiates(_p, s, pessimistic=True)[0])
 
-            def goal_fn(rng: np.random.Generator, dom: OptionsDomain, _p: int = parent) -> np.ndarray:
+            def goal_fn(
+                rng: np.random.Generator, dom: OptionsDomain, _p: int = parent
+            ) -> np.ndarray:
                 return self.sample_subgoal(_p, np.asarray(dom.observation(), np.float32))
 
         for d in self._domains():

@@ -240,9 +240,7 @@ def plot_initiation_map(
         ax.scatter(xy[~inside, 0], xy[~inside, 1], s=2, c="0.8")
         ax.scatter(xy[inside, 0], xy[inside, 1], s=2, c=f"C{i % 10}")
         o = dsc.chain.options[i]
-        ax.set_title(
-            f"{o.name} (parent {o.parent}); {o.successes} successes", fontsize=8
-        )
+        ax.set_title(f"{o.name} (parent {o.parent}); {o.successes} successes", fontsize=8)
         ax.set_aspect("equal")
         if walls is not None:
             ax.set_xlim(-6, 26)

@@ -42,8 +42,10 @@ def _td3_state(dsc: RobustDSC) -> dict[str, Any]:
         "actor_optimizer": m.actor.optimizer.state_dict(),
         "critic_optimizer": m.critic.optimizer.state_dict(),
         "counters": counters,
-        "replay": {"class": type(buf).__name__, "attrs": object_state(buf, rows=buf.buffer_size,
-                                                                      n=filled)},
+        "replay": {
+            "class": type(buf).__name__,
+            "attrs": object_state(buf, rows=buf.buffer_size, n=filled),
+        },
     }
 
 
@@ -72,8 +74,11 @@ def state(dsc: RobustDSC) -> dict[str, Any]:
         )
     return {
         "td3": _td3_state(dsc),
-        "agent": {"rng": dsc.agent.rng, "n_updates": dsc.agent.n_updates,
-                  "credit": dsc.agent._credit},
+        "agent": {
+            "rng": dsc.agent.rng,
+            "n_updates": dsc.agent.n_updates,
+            "credit": dsc.agent._credit,
+        },
         "ivf": ivf,
         "chain": chain,
         "dsc": {
@@ -85,7 +90,8 @@ def state(dsc: RobustDSC) -> dict[str, Any]:
             "eval_domain_rng": dsc.eval_domain.np_random,  # type: ignore[attr-defined]
         },
         "torch_rng": th.get_rng_state(),
-        "numpy_global_rng": list(np.random.get_state()),
+        # SB3 replay buffers sample with the legacy global RNG
+        "numpy_global_rng": list(np.random.get_state()),  # noqa: NPY002
         "python_rng": random.getstate(),
     }
 
@@ -130,7 +136,7 @@ def restore(dsc: RobustDSC, st: dict[str, Any]) -> None:
     if dsc.eval_domain is not dsc.domain:
         dsc.eval_domain.np_random = d["eval_domain_rng"]  # type: ignore[attr-defined]
     th.set_rng_state(st["torch_rng"])
-    np.random.set_state(tuple(st["numpy_global_rng"]))
+    np.random.set_state(tuple(st["numpy_global_rng"]))  # noqa: NPY002
     random.setstate(_tuples(st["python_rng"]))
 
 

@@ -74,12 +74,13 @@ class GoalTD3:
         self.obs_dim = int(np.prod(observation_space.shape))
         self.goal_dim = int(goal_space.shape[0])
         low = np.concatenate([observation_space.low.ravel(), goal_space.low]).astype(np.float32)
-        high = np.concatenate([observation_space.high.ravel(), goal_space.high]).astype(
-            np.float32
-        )
+        high = np.concatenate([observation_space.high.ravel(), goal_space.high]).astype(np.float32)
         joint = spaces.Box(low, high, dtype=np.float32)
         self.action_space = action_space
-        self._lo, self._hi = action_space.low.astype(np.float32), action_space.high.astype(np.float32)
+        self._lo, self._hi = (
+            action_space.low.astype(np.float32),
+            action_space.high.astype(np.float32),
+        )
         self.goal_reached = goal_reached
         self.model = TD3(
             "MlpPolicy",
@@ -154,8 +155,14 @@ class GoalTD3:
             x, nx = self._joint(obs[:stop], g), self._joint(obs[1 : stop + 1], g)
             r = np.where(hit[:stop], 0.0, -1.0).astype(np.float32)
             for t in range(stop):
-                buf.add(x[t : t + 1], nx[t : t + 1], scaled[t : t + 1], r[t : t + 1],
-                        hit[t : t + 1], [{}])
+                buf.add(
+                    x[t : t + 1],
+                    nx[t : t + 1],
+                    scaled[t : t + 1],
+                    r[t : t + 1],
+                    hit[t : t + 1],
+                    [{}],
+                )
 
     def train(self, steps: float) -> int:
         """Run ``steps`` (fractional steps accumulate) gradient steps once the replay can fill

@@ -147,7 +147,10 @@ def test_options_added_at_run_time():
     d = InitiationDecision(n_options=1, gestation=1)
     d.record(0)
     assert d.add_option() == 1 and d.n_options == 2
-    assert d.decide(np.array([0.1, 0.1]), np.array([0, 1])).tolist() == [False, True]  # 1: gestation
+    assert d.decide(np.array([0.1, 0.1]), np.array([0, 1])).tolist() == [
+        False,
+        True,
+    ]  # 1: gestation
     d.record(1)
     assert d.decide(np.array([0.1, 0.9]), np.array([0, 1])).tolist() == [False, True]
     L = InitiationLearner(

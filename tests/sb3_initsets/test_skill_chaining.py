@@ -246,9 +246,7 @@ def test_same_seed_same_run_and_resume(tmp_path) -> None:  # noqa: ANN001
     for f in ("config.json", "episodes.jsonl", "eval_success.png", "initiation_map.png"):
         assert (tmp_path / "a" / f).is_file(), f
     assert np.load(tmp_path / "a" / "initiation_map.npz")["xy"].shape[1] == 2
-    with pytest.raises(
-        RunMismatchError, match=re.escape('method: "weighted" there, "binary" now')
-    ):
+    with pytest.raises(RunMismatchError, match=re.escape('method: "weighted" there, "binary" now')):
         bad = [*common[:4], "binary", *common[5:]]
         cli_main([*bad, "--episodes", "5", "--out", str(tmp_path / "c")])
 

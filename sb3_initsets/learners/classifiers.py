@@ -12,9 +12,12 @@ successful rollout is a positive example, every state of a failed one a negative
   (abagaria/affordances ``conv_binary_classifier.py``, ``determine_instance_weights``) does.
 - In both cases the minority class is boosted by ``n_majority / n_minority`` (appendix B.3).
 
-The classifier is refit, warm-started from its current weights, on a bounded window of the most recent
-examples: ``epochs`` passes (default 3) of minibatches of ``batch_size`` (default 128), as in
-appendix B.3.
+The classifier is refit, warm-started from its current weights (or from fresh ones with
+``fit(from_scratch=True)``, as robust skill chaining does), on a bounded window of the most
+recent examples: ``epochs`` passes (default 3) of minibatches of ``batch_size`` (default 128),
+as in appendix B.3. ``positive_examples()``, ``positives_inside(threshold)`` and
+``sample_positives(n, rng)`` expose the positives (skill chaining draws subgoals from those
+inside the pessimistic region).
 
 Functions:
     equation1_weights: the per-example weights of Equation 1.

@@ -11,7 +11,8 @@ import pytest
 from gymnasium.error import DependencyNotInstalled
 
 import gym_options
-from gym_options import domain, options
+from gym_options import domain, options, task_episode
+from gym_options.domains import point_maze
 from gym_options.errors import require
 from gym_options.wrappers import option_execution
 
@@ -44,7 +45,9 @@ def test_missing_extra_names_the_pip_command(monkeypatch) -> None:
         require("minigrid.envs", "minigrid")
 
 
-@pytest.mark.parametrize("module", [gym_options, domain, options, option_execution])
+@pytest.mark.parametrize(
+    "module", [gym_options, domain, options, option_execution, task_episode, point_maze]
+)
 def test_docstring_examples_run(module) -> None:
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert result.attempted > 0 and result.failed == 0

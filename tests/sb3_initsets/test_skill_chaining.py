@@ -59,8 +59,13 @@ def _separable_classifier(chain: SkillChain, option: int, *, positive_x: float) 
     obs = np.stack([x, np.zeros_like(x)], 1)
     o = chain.options[option]
     o.classifier.add(obs, np.zeros(2, np.float32), np.sign(x) == np.sign(positive_x))
-    for _ in range(30):
+    probe = np.array([[0.3 * np.sign(positive_x), 0.0], [-0.3 * np.sign(positive_x), 0.0]])
+    for _ in range(400):  # until it is confident 0.3 away from the boundary
         o.classifier.fit()
+        p = o.classifier.predict_proba(probe.astype(np.float32))
+        if p[0] > 0.9 and p[1] < 0.1:
+            break
+    assert p[0] > 0.9 and p[1] < 0.1
     o.successes = chain.gestation
 
 
@@ -111,14 +116,18 @@ def test_child_termination_needs_the_parents_pessimistic_set_and_the_subgoal() -
     slot = dsc._slots[id(dom)][i]
     assert dom.options[slot].name == "dsc_option_1" and dom.options[slot].goal_sees_state
     goal = np.array([0.3, 0.0], np.float32)
-    for xy, expect in [((0.35, 0.0), True), ((0.7, 0.0), False), ((-0.05, 0.0), False)]:
-        dom.pos = np.array(xy, np.float32)  # inside the parent / far from goal / outside parent
+    for xy, expect in [((0.35, 0.0), True), ((0.7, 0.0), False)]:
+        dom.pos = np.array(xy, np.float32)  # near the goal inside the parent / far from the goal
+        assert dom.termination(slot, goal) is expect, xy
+    goal = np.array([-0.3, 0.0], np.float32)  # a subgoal outside the parent's set
+    for xy, expect in [((-0.35, 0.0), False), ((-0.3, 0.0), False)]:
+        dom.pos = np.array(xy, np.float32)  # near the goal, but outside the parent
         assert dom.termination(slot, goal) is expect, xy
     dsc2 = _toy(TINY.replace(goal_tolerance=0.5))  # a wider tolerance reaches (0.7, 0)
     _separable_classifier(dsc2.chain, 0, positive_x=1.0)
     j = dsc2._add_chain_option(parent=0)
     dsc2.domain.pos = np.array([0.7, 0.0], np.float32)
-    assert dsc2.domain.termination(dsc2._slots[id(dsc2.domain)][j], goal)
+    assert dsc2.domain.termination(dsc2._slots[id(dsc2.domain)][j], np.array([0.3, 0.0]))
 
 
 def test_reachability_sampling_follows_ivf_values() -> None:
@@ -275,6 +284,16 @@ def test_ant_maze_smoke_creates_an_option_within_a_minute() -> None:
     assert time.perf_counter() - t < 60
     names = dsc.domain.option_names
     assert names[0] == "reach_goal" and "dsc_option_1" in names and "dsc_global" in names
+
+
+@pytest.mark.parametrize("module", ["chain", "dsc"])
+def test_docstring_examples_run(module: str) -> None:
+    import doctest
+    import importlib
+
+    mod = importlib.import_module(f"sb3_initsets.skill_chaining.{module}")
+    result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0
 
 
 # -- bad input ---------------------------------------------------------------------------------

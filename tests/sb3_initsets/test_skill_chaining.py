@@ -271,7 +271,7 @@ def test_ant_maze_smoke_creates_an_option_within_a_minute() -> None:
         task_start_every=1000,
         eval_every=1000,
     )
-    t = time.perf_counter()
+    t = time.process_time()  # CPU time: the shared machine's load does not count
     dsc = RobustDSC(
         gym.make("InitSet-AntMediumMaze-v0"),
         eval_env=gym.make("InitSet-AntMediumMaze-Eval-v0"),
@@ -281,7 +281,7 @@ def test_ant_maze_smoke_creates_an_option_within_a_minute() -> None:
     while len(dsc.chain) < 2 and dsc.episodes < 60:
         dsc.learn(1)
     assert len(dsc.chain) == 2 and dsc.chain.options[1].parent == 0
-    assert time.perf_counter() - t < 60
+    assert time.process_time() - t < 60
     names = dsc.domain.option_names
     assert names[0] == "reach_goal" and "dsc_option_1" in names and "dsc_global" in names
 

@@ -95,6 +95,10 @@ class DSCConfig:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # JSON gives lists: keep the hashable tuples
+            v = getattr(self, f.name)
+            if isinstance(v, list) and f.name != "extra":
+                object.__setattr__(self, f.name, tuple(v))
         if self.method not in METHODS:
             raise ValueError(
                 f"Unknown method {self.method!r}; choose from {list(METHODS)}."

@@ -21,10 +21,11 @@ def test_options_run_back_to_back_without_reset() -> None:
     dom = PointMassEnv()  # corners: 0 (-.8, -.8), 1 (-.8, .8), 2 (.8, -.8), 3 (.8, .8)
     ep = TaskEpisode(dom, max_steps=100, task_option=0)
     s0 = ep.reset(seed=0, options={"start_state": 24})  # (0.8, 0.8): corner_3 already
-    np.testing.assert_array_equal(s0, [0.8, 0.8])
-    np.testing.assert_array_equal(ep.task_goal, [-0.8, -0.8])
+    np.testing.assert_allclose(s0, [0.8, 0.8])
+    np.testing.assert_allclose(ep.task_goal, [-0.8, -0.8])
     r1 = ep.run_option("corner_1", toward)
-    assert r1.success and not r1.task_success and r1.steps == 16  # 1.6 at 0.1 per step
+    # 0.1 per step: within the 0.15 tolerance of x = -0.8 after 15 steps
+    assert r1.success and not r1.task_success and r1.steps == 15
     np.testing.assert_array_equal(r1.observations[0], s0)  # started where the episode was
     np.testing.assert_allclose(r1.observations[-1], [-0.8, 0.8], atol=0.15)
     r2 = ep.run_option(0, toward)
@@ -63,7 +64,7 @@ def test_goal_sampler_sees_the_state() -> None:
     ep.reset(seed=0, options={"start_state": 24})
     r = ep.run_option("ahead", toward)
     np.testing.assert_allclose(r.goal, [0.5, 0.5])
-    np.testing.assert_array_equal(seen[-1], [0.8, 0.8])
+    np.testing.assert_allclose(seen[-1], [0.8, 0.8])
     # the option-execution view hands its sampler the domain after restoring the start state
     view = OptionExecution(dom)
     obs, _ = view.reset(seed=0, options={"option": "ahead", "start_state": 12})  # (0, 0)

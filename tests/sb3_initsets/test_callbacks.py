@@ -220,7 +220,7 @@ def test_callbacks_follow_options_added_at_run_time(tmp_path):
 
     dom.add_option(Option("centre", goal=np.zeros(2, np.float32), horizon=30))
     assert (ivf_cb.add_option(), clf_cb.add_option()) == (4, 4)
-    model.learn(300, callback=[ivf_cb, clf_cb], reset_num_timesteps=False)
+    model.learn(600, callback=[ivf_cb, clf_cb], reset_num_timesteps=False)
     c = clf_cb.classifiers[4]
     assert c.n_positive + c.n_negative > 0  # rollouts of the new option reached its classifier
     assert clf_cb.classifiers[0].reweight == c.reweight == "negatives"

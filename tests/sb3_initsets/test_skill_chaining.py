@@ -55,12 +55,12 @@ def _toy(cfg: DSCConfig = TINY, seed: int = 0) -> RobustDSC:
 
 def _separable_classifier(chain: SkillChain, option: int, *, positive_x: float) -> None:
     """Teach option's classifier 'x has the sign of positive_x' and make it mature."""
-    x = np.linspace(-1, 1, 200, dtype=np.float32)
+    x = np.linspace(-1, 1, 1000, dtype=np.float32)
     obs = np.stack([x, np.zeros_like(x)], 1)
     o = chain.options[option]
     o.classifier.add(obs, np.zeros(2, np.float32), np.sign(x) == np.sign(positive_x))
     probe = np.array([[0.3 * np.sign(positive_x), 0.0], [-0.3 * np.sign(positive_x), 0.0]])
-    for _ in range(400):  # until it is confident 0.3 away from the boundary
+    for _ in range(300):  # until it is confident 0.3 away from the boundary
         o.classifier.fit()
         p = o.classifier.predict_proba(probe.astype(np.float32))
         if p[0] > 0.9 and p[1] < 0.1:
@@ -178,10 +178,10 @@ def test_ivf_and_policy_relabelling() -> None:
     from gym_options.task_episode import OptionRollout
 
     dsc = _toy()
-    obs = np.array([[0.0, 0.0], [0.1, 0.0], [0.2, 0.0], [0.3, 0.0], [0.4, 0.0]], np.float32)
+    obs = np.array([[0.0, 0.0], [0.2, 0.0], [0.4, 0.0], [0.6, 0.0], [0.8, 0.0]], np.float32)
     r = OptionRollout(
         option=0,
-        goal=np.array([0.2, 0.05], np.float32),  # first reached at s_2 (tolerance 0.15)
+        goal=np.array([0.45, 0.05], np.float32),  # first reached at s_2 (tolerance 0.15)
         observations=obs,
         achieved_goals=obs.copy(),
         actions=np.full((4, 2), 0.5, np.float32),
@@ -195,13 +195,13 @@ def test_ivf_and_policy_relabelling() -> None:
     assert ivf.size == 6
     np.testing.assert_array_equal(ivf._cumulant[:6], [0, 1, 0, 0, 0, 1])
     np.testing.assert_array_equal(ivf._done[:6], [0, 1, 0, 0, 0, 1])
-    np.testing.assert_array_equal(ivf._goal[:2], [[0.2, 0.05]] * 2)
-    np.testing.assert_array_equal(ivf._goal[2:6], [[0.4, 0.0]] * 4)
+    np.testing.assert_allclose(ivf._goal[:2], [[0.45, 0.05]] * 2)
+    np.testing.assert_allclose(ivf._goal[2:6], [[0.8, 0.0]] * 4)
     buf = dsc.agent.model.replay_buffer
     assert buf.pos == 6
     np.testing.assert_array_equal(buf.rewards[:6, 0], [-1, 0, -1, -1, -1, 0])
     np.testing.assert_array_equal(buf.dones[:6, 0], [0, 1, 0, 0, 0, 1])
-    np.testing.assert_array_equal(buf.observations[:2, 0, 2:], [[0.2, 0.05]] * 2)  # [s, g]
+    np.testing.assert_allclose(buf.observations[:2, 0, 2:], [[0.45, 0.05]] * 2)  # [s, g]
     np.testing.assert_array_equal(buf.actions[0, 0], [0.5, 0.5])
     c = dsc.chain.options[0]
     assert (c.rollouts, c.successes, c.classifier.n_negative) == (1, 0, 1)

@@ -61,7 +61,7 @@ def _separable_classifier(chain: SkillChain, option: int, *, positive_x: float) 
     o.classifier.add(obs, np.zeros(2, np.float32), np.sign(x) == np.sign(positive_x))
     probe = np.array([[0.3 * np.sign(positive_x), 0.0], [-0.3 * np.sign(positive_x), 0.0]])
     for _ in range(300):  # until it is confident 0.3 away from the boundary
-        o.classifier.fit()
+        o.classifier.fit(lambda obs, g: np.zeros(len(obs)))  # V = 0: Eq. 1 weights are all 1
         p = o.classifier.predict_proba(probe.astype(np.float32))
         if p[0] > 0.9 and p[1] < 0.1:
             break

@@ -274,6 +274,7 @@ class ManipulationDomain(gym.Env, OptionsDomain):
         self._start_joint = 0.0
         self._best = 0.0
         self._t = 0
+        self._start_index = -1
 
     def _observation_box(self, arm_range: np.ndarray) -> spaces.Box:
         """Finite bounds per component (:data:`OBS_BOUNDS`); observations are clipped to them."""
@@ -366,6 +367,12 @@ class ManipulationDomain(gym.Env, OptionsDomain):
     def failed(self) -> bool:
         return self.failure_reason() is not None
 
+    def state_key(self) -> tuple[int, int]:
+        """``(start index, step)``: the S0 entry this episode began from (-1 for a Snapshot off
+        S0) and the steps since. Every start state has the same joint position (0), so the
+        default key (the achieved goal) would give all 250 of them one count."""
+        return (self._start_index, self._t)
+
     def _capture(self) -> ManipulationState:
         return ManipulationState(self.backend.capture(self.sim_env), self._best, self._t)
 
@@ -383,6 +390,7 @@ class ManipulationDomain(gym.Env, OptionsDomain):
         idx = self._reset_to_start_state(options)
         self._best = self._start_joint = self.joint_pos
         self._t = 0
+        self._start_index = idx
         return self._observe(), {"start_state": idx, "joint_pos": self.joint_pos}
 
     def robosuite_action(self, action: np.ndarray) -> np.ndarray:

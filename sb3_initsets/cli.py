@@ -4,6 +4,7 @@ initsets accuracy --env InitSet-FourRooms-Symbolic-v0 --method weighted --episod
 initsets compare runs/* --out runs/compare
 initsets main            # the README's main job: binary vs weighted vs gvf on FourRooms
 initsets demo            # ground truth: BFS and random controllers from every start state
+initsets manipulation --task door --method weighted --steps 15000 --seed 0 --out runs/door-w0
 """
 
 from __future__ import annotations
@@ -113,6 +114,25 @@ def _main(args: argparse.Namespace) -> int:
     return 0
 
 
+def _manipulation(args: argparse.Namespace) -> int:
+    from sb3_initsets.experiments.manipulation import ManipulationConfig, run_manipulation
+
+    if args.bonus is not None and args.bonus < 0:
+        raise SystemExit(f"initsets manipulation: --bonus must be >= 0, got {args.bonus}")
+    overrides = {"task": args.task, "method": args.method, "steps": args.steps, "seed": args.seed}
+    if args.bonus is not None:
+        overrides["bonus"] = args.bonus
+    if args.eval_every is not None:
+        overrides["eval_every"] = args.eval_every
+    cfg = ManipulationConfig.from_preset(args.preset, **overrides)
+    try:
+        out = run_manipulation(cfg, args.out, resume=not args.no_resume, progress=not args.quiet)
+    except ValueError as e:  # a resume with other settings: say so without a traceback
+        raise SystemExit(f"initsets manipulation: {e}") from None
+    print(f"results in {out}: episodes.csv, evaluations.csv, success.png, accuracy.png, size.png")
+    return 0
+
+
 def _add_run_args(p: argparse.ArgumentParser, *, episodes: int) -> None:
     p.add_argument("--env", default=DEFAULT_ENV, help="registered options env with start states")
     p.add_argument("--episodes", type=int, default=episodes)
@@ -170,6 +190,30 @@ def build_parser() -> argparse.ArgumentParser:
     )
     main.add_argument("--montezuma", action="store_true", help="run on InitSet-MontezumaRevenge-v0")
     main.set_defaults(func=_main)
+
+    from sb3_initsets.experiments.manipulation import PRESETS, TASKS
+    from sb3_initsets.learners.start_initiation import START_METHODS
+
+    man = sub.add_parser(
+        "manipulation",
+        help="robot experiment: TD3 on start states chosen by a learned initiation set",
+    )
+    man.add_argument("--task", choices=TASKS, required=True)
+    man.add_argument("--method", choices=START_METHODS, required=True)
+    man.add_argument(
+        "--bonus",
+        type=float,
+        default=None,
+        help="count-bonus scale c (default: 0.5 for weighted and gvf, 0 for binary and random)",
+    )
+    man.add_argument("--steps", type=int, default=15_000, help="environment steps")
+    man.add_argument("--seed", type=int, default=0)
+    man.add_argument("--preset", choices=list(PRESETS), default="paper")
+    man.add_argument("--eval-every", type=int, default=None, help="episodes between evaluations")
+    man.add_argument("--out", required=True, help="run directory (resumed if it has a checkpoint)")
+    man.add_argument("--no-resume", action="store_true", help="start over even if --out has one")
+    man.add_argument("--quiet", action="store_true", help="no progress bar")
+    man.set_defaults(func=_manipulation)
 
     demo = sub.add_parser(
         "demo", help="FourRooms ground truth: BFS and random controllers from every start state"

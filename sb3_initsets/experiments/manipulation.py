@@ -13,7 +13,8 @@ Conditions as the paper plots them: ``random`` (uniform starts), ``binary`` with
 
 Outputs in the run directory: ``config.json``, ``episodes.csv`` (one row per training
 episode), ``evaluations.csv`` (one row per evaluation), ``success.png``, ``accuracy.png``,
-``size.png`` and a resumable checkpoint (``checkpoint/``; see :mod:`.manipulation_checkpoint`).
+``size.png``, a resumable checkpoint (``checkpoint/``, taken at episode ends; see
+:mod:`.manipulation_checkpoint`) and ``finished.json`` once the steps are done.
 
 Functions:
     run_manipulation: one run (resumable; the same seed writes identical CSVs).
@@ -45,6 +46,7 @@ __all__ = [
     "run_manipulation",
     "run_scripted",
     "ScriptedResult",
+    "scripted_episodes",
 ]
 
 TASKS = ("door", "lever", "slide")
@@ -141,10 +143,10 @@ class ManipulationConfig:
 
 #: named settings. ``paper``: Table 1 and the reference's schedule. ``cpu``: for a small shared
 #: CPU, everything as ``paper`` except TD3's networks (64x64) and batch (128), 4x cheaper
-#: updates, and an evaluation every 100 episodes (runs are shorter).
+#: updates, and an evaluation every 125 episodes (runs are shorter).
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
-    "cpu": {"net_arch": [64, 64], "batch_size": 128, "eval_every": 100},
+    "cpu": {"net_arch": [64, 64], "batch_size": 128, "eval_every": 125},
 }
 
 
@@ -218,6 +220,18 @@ class _CsvLog:
         self.f.close()
 
 
+def _truncate_csv(path: Path, keep: Any) -> None:
+    if not path.exists():
+        return
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        names, rows = reader.fieldnames, [r for r in reader if keep(r)]
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=names)
+        w.writeheader()
+        w.writerows(rows)
+
+
 def _fmt(x: float) -> str:
     return f"{x:.6g}"
 
@@ -246,8 +260,8 @@ def run_manipulation(
     cfg = config
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cfg_path = out / "config.json"
-    saved = ckpt.exists(out) and resume
+    cfg_path, done_path = out / "config.json", out / "finished.json"
+    saved = resume and ckpt.exists(out)
     if saved:
         old = ManipulationConfig.from_dict(json.loads(cfg_path.read_text()))
         diff = {k: (v, getattr(cfg, k)) for k, v in asdict(old).items() if getattr(cfg, k) != v}
@@ -259,9 +273,13 @@ def run_manipulation(
                 f"{out} holds a run with different settings ({desc}); use another --out or "
                 "the saved settings"
             )
+        if done_path.exists() and json.loads(done_path.read_text())["steps"] == cfg.steps:
+            plot_run(out)
+            return out
     else:
         for name in ("episodes.csv", "evaluations.csv"):
             (out / name).unlink(missing_ok=True)
+    done_path.unlink(missing_ok=True)
     cfg_path.write_text(json.dumps(asdict(cfg), indent=1) + "\n")
 
     th.set_num_threads(cfg.torch_threads)
@@ -286,7 +304,7 @@ def run_manipulation(
         "MlpPolicy",
         env,
         learning_rate=cfg.learning_rate,
-        buffer_size=min(cfg.buffer_size, cfg.steps),
+        buffer_size=cfg.buffer_size,  # allocated lazily: pages fill as transitions come
         learning_starts=cfg.learning_starts,
         batch_size=cfg.batch_size,
         tau=cfg.tau,
@@ -300,6 +318,9 @@ def run_manipulation(
     )
     if saved:
         ckpt.load(out, model, env)
+        # rows written after the checkpoint are written again by the resumed run
+        _truncate_csv(out / "episodes.csv", lambda r: int(r["episode"]) < env.n_episodes)
+        _truncate_csv(out / "evaluations.csv", lambda r: int(r["episode"]) <= env.n_episodes)
     episodes = _CsvLog(out / "episodes.csv", EPISODE_FIELDS)
     evals = _CsvLog(out / "evaluations.csv", EVAL_FIELDS)
     bar = _progress(cfg.steps, f"{cfg.task}/{cfg.method}/seed{cfg.seed}", progress)
@@ -345,17 +366,19 @@ def run_manipulation(
                 }
             )
 
-    def stop_at_checkpoints(rec: Any, m: Any) -> None:
-        if cfg.checkpoint_every and env.n_episodes - state["last_ckpt"] >= cfg.checkpoint_every:
+    def checkpoint(rec: Any, m: Any) -> None:
+        # at episode ends only: a resume starts the next episode from the start chosen here
+        due = cfg.checkpoint_every and env.n_episodes - state["last_ckpt"] >= cfg.checkpoint_every
+        if due or m.num_timesteps >= cfg.steps:
             ckpt.save(out, m, env)
             state["last_ckpt"] = env.n_episodes
 
-    callback = StartSelectionCallback(on_episode=[on_episode, stop_at_checkpoints])
+    callback = StartSelectionCallback(on_episode=[on_episode], after_store=[checkpoint])
     try:
         remaining = cfg.steps - model.num_timesteps
         if remaining > 0:
             model.learn(remaining, callback=callback, reset_num_timesteps=not saved)
-        ckpt.save(out, model, env)
+        done_path.write_text(json.dumps({"steps": model.num_timesteps, "episodes": env.n_episodes}))
     finally:
         episodes.close()
         evals.close()
@@ -368,12 +391,51 @@ def run_manipulation(
 
 
 # -- the scripted known-answer check ------------------------------------------------------------
+def scripted_episodes(task: str, starts: Any = None, *, progress: bool = False) -> list[Any]:
+    """One rollout of the domain's scripted controller from each start state (all by default).
+
+    The controller and the restores are deterministic (the snapshot tests check bit-identical
+    replays), so these rollouts *are* the controller's episodes from those starts, however
+    often a start is chosen.
+    """
+    from gym_options.domains.manipulation import scripted_action
+    from sb3_initsets.learners.start_initiation import Episode
+
+    domain = make_domain(task)
+    try:
+        idx = range(len(domain.start_states)) if starts is None else [int(i) for i in starts]
+        bar = _progress(len(idx), f"scripted rollouts {task}", progress)
+        out = []
+        for i in idx:
+            obs, _ = domain.reset(options={"start_state": i})
+            o, a, ret = [obs], [], 0.0
+            while True:
+                act = scripted_action(domain)
+                obs, r, terminated, truncated, info = domain.step(act)
+                o.append(obs)
+                a.append(act)
+                ret += float(r)
+                if terminated or truncated:
+                    break
+            ob = np.stack(o)
+            out.append(
+                Episode(i, ob[:-1], np.stack(a), ob[1:], bool(info["is_success"]), terminated, ret)
+            )
+            if bar is not None:
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+    finally:
+        domain.close()
+    return out
+
+
 @dataclass
 class ScriptedResult:
     """Per-episode choices and outcomes of :func:`run_scripted`, and its evaluations."""
 
     truth: np.ndarray
-    """Outcome of the scripted controller from every start state (one rollout each)."""
+    """Outcome of the scripted controller from every start state."""
     starts: np.ndarray
     success: np.ndarray
     eval_episodes: list[int]
@@ -394,59 +456,63 @@ def run_scripted(
     gestation: int = 5,
     choice: str = "proportional",
     seed: int = 0,
-    truth: np.ndarray | None = None,
+    rollouts: list[Any] | None = None,
     progress: bool = False,
 ) -> ScriptedResult:
     """The selector with the domain's scripted controller as a fixed option policy.
 
-    The controller is deterministic and so are restores, so one rollout per start state gives
-    the exact initiation set of the controller (``truth``; pass it to skip those rollouts);
-    every ``eval_every`` episodes the predicted set (priority > 0.5) is compared with it.
-    Only ``binary`` and ``random`` are supported: the IVF of weighted/gvf needs pi(s) from the
-    observation, which the scripted controller (it reads the simulator) does not give.
+    Every episode: the selector scores the start states and chooses one, the controller's
+    episode from that start (``rollouts[i]``, from :func:`scripted_episodes`; computed here
+    when not given) updates the learner. ``truth[i]`` is that episode's outcome: the exact
+    initiation set of the controller. Every ``eval_every`` episodes the predicted set
+    (priority > 0.5) is compared with it. Only ``binary`` and ``random``: the IVF of
+    weighted/gvf needs pi(s) from the observation, which the controller (it reads the
+    simulator) does not give.
     """
-    from gym_options.domains.manipulation import scripted_action
-    from sb3_initsets.start_selection import SelectedStarts, evaluate_start_states
-
     if method not in ("binary", "random"):
         raise ValueError(f"run_scripted supports methods 'binary' and 'random', got {method!r}")
-    domain = make_domain(task)
-    try:
-        n = len(domain.start_states)
-        if truth is None:
-            truth = evaluate_start_states(domain, lambda o: scripted_action(domain), n)
-        truth = np.asarray(truth, bool)
-        if truth.shape != (n,):
-            raise ValueError(f"truth must have shape ({n},), got {truth.shape}")
-        selector = make_selector(
-            domain,
-            method,
-            bonus=DEFAULT_BONUS[method] if bonus is None else bonus,
-            choice=choice,
-            gestation=gestation,
-            seed=seed,
-        )
-        env = SelectedStarts(domain, selector)
-        starts, success, ev, acc, size = [], [], [], [], []
-        bar = _progress(episodes, f"scripted {task}/{method}", progress)
-        for ep in range(episodes):
-            env.reset()
-            while True:
-                _, _, terminated, truncated, info = env.step(scripted_action(domain))
-                if terminated or truncated:
-                    break
-            rec = info["start_selection"]
-            starts.append(rec.start_state)
-            success.append(rec.success)
-            if (ep + 1) % eval_every == 0:
-                pred = selector.predicted()
-                ev.append(ep + 1)
-                acc.append(float(np.mean(pred == truth)))
-                size.append(float(pred.mean()))
-            if bar is not None:
-                bar.update(1)
+    if rollouts is None:
+        rollouts = scripted_episodes(task, progress=progress)
+    rollouts = sorted(rollouts, key=lambda e: e.start_index)
+    n = len(rollouts)
+    if [e.start_index for e in rollouts] != list(range(n)):
+        raise ValueError("rollouts must hold one episode per start state 0..n-1")
+    truth = np.array([e.success for e in rollouts])
+    obs0 = np.stack([e.observations[0] for e in rollouts])
+    from gymnasium import spaces
+
+    from gym_options.domains.manipulation.base import OBS_DIM
+
+    box = spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)
+    learner = StartInitiationLearner(
+        box,
+        spaces.Box(-1.0, 1.0, rollouts[0].actions.shape[1:], np.float32),
+        np.ones(1, np.float32),
+        method=method,
+        gestation=gestation,
+        seed=seed,
+    )
+    selector = StartStateSelector(
+        obs0,
+        learner,
+        bonus=DEFAULT_BONUS[method] if bonus is None else bonus,
+        choice="uniform" if method == "random" else choice,
+        seed=seed,
+    )
+    starts, success, ev, acc, size = [], [], [], [], []
+    bar = _progress(episodes, f"scripted selection {task}/{method}", progress)
+    for ep in range(episodes):
+        i = selector.select()
+        selector.update(rollouts[i])
+        starts.append(i)
+        success.append(rollouts[i].success)
+        if (ep + 1) % eval_every == 0:
+            pred = selector.predicted()
+            ev.append(ep + 1)
+            acc.append(float(np.mean(pred == truth)))
+            size.append(float(pred.mean()))
         if bar is not None:
-            bar.close()
-    finally:
-        domain.close()
+            bar.update(1)
+    if bar is not None:
+        bar.close()
     return ScriptedResult(truth, np.array(starts), np.array(success), ev, acc, size)

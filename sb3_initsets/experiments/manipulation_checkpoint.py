@@ -69,7 +69,8 @@ def _load_replay(model: Any, tensors: dict[str, th.Tensor], meta: dict[str, Any]
         )
     for k in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts"):
         getattr(rb, k)[:n] = tensors[f"replay/{k}"].numpy()
-    rb.pos, rb.full = meta["pos"] % rb.buffer_size, meta["full"] and n == rb.buffer_size
+    rb.full = bool(meta["full"]) and n == rb.buffer_size
+    rb.pos = meta["pos"] if rb.full else n
 
 
 def _learner_state(learner: Any) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -171,6 +171,18 @@ def test_holding_still_keeps_the_start_configuration(view: gym.Env) -> None:
         assert np.abs(d.sim_env.sim.data.qpos[:7] - q0).max() < 0.01, i
 
 
+def test_state_key_is_per_start_state(view: gym.Env) -> None:
+    """Every start has joint position 0: the key must still tell the 250 of them apart."""
+    d: ManipulationDomain = view.unwrapped
+    keys = []
+    for i in (0, 1, 249):
+        d.reset(options={"start_state": i})
+        keys.append(d.state_key())
+    assert keys == [(0, 0), (1, 0), (249, 0)]
+    d.step(np.zeros(13, np.float32))
+    assert d.state_key() == (249, 1)
+
+
 def test_reward_only_for_new_maxima() -> None:
     env = DoorEnv(horizon=5)
     env.reset(options={"start_state": 0})

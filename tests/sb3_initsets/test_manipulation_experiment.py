@@ -1,0 +1,165 @@
+"""The manipulation experiment: settings, bad input, a Door smoke run; slow: every task, resume,
+determinism and the Lever known-answer check with the scripted controller."""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sb3_initsets.cli import main as cli_main
+from sb3_initsets.experiments import manipulation_checkpoint as ckpt
+from sb3_initsets.experiments.manipulation import (
+    DEFAULT_BONUS,
+    ManipulationConfig,
+    run_manipulation,
+    run_scripted,
+    scripted_episodes,
+)
+from sb3_initsets.experiments.manipulation_plots import compare_runs, load_run
+
+pytest.importorskip("robosuite")
+
+FILES = ("config.json", "episodes.csv", "evaluations.csv", "success.png")
+
+
+def _tiny(**kw) -> ManipulationConfig:  # noqa: ANN003
+    base = dict(
+        task="door",
+        method="weighted",
+        steps=40,
+        learning_starts=20,
+        ivf_learning_starts=10,
+        eval_every=1000,
+        checkpoint_every=3,
+        net_arch=[16],
+        batch_size=8,
+        gestation=1,
+        horizon=20,
+    )
+    return ManipulationConfig.from_preset("cpu", **{**base, **kw})
+
+
+def test_presets_and_defaults() -> None:
+    paper = ManipulationConfig.from_preset("paper")
+    assert (paper.net_arch, paper.learning_rate, paper.batch_size, paper.buffer_size) == (
+        [256, 256],
+        3e-4,
+        256,
+        1_000_000,
+    )
+    assert (paper.learning_starts, paper.tau, paper.exploration_std, paper.gradient_steps) == (
+        1024,
+        5e-3,
+        0.05,
+        1,
+    )
+    assert paper.eval_every == 250 and paper.gestation == 5 and paper.max_trajectories == 100
+    cpu = ManipulationConfig.from_preset("cpu")
+    differ = {k for k, v in asdict(cpu).items() if asdict(paper)[k] != v}
+    assert differ == {"preset", "net_arch", "batch_size", "eval_every"}
+    assert DEFAULT_BONUS == {"random": 0.0, "binary": 0.0, "weighted": 0.5, "gvf": 0.5}
+    assert ManipulationConfig(method="binary", bonus=0.1).bonus_scale == 0.1
+
+
+def test_bad_settings_are_refused_with_the_value() -> None:
+    with pytest.raises(ValueError, match=re.escape("Unknown task 'dor'; tasks are")):
+        ManipulationConfig(task="dor")
+    with pytest.raises(ValueError, match=re.escape("Unknown method 'ivf'; methods are")):
+        ManipulationConfig(method="ivf")
+    with pytest.raises(ValueError, match=re.escape("bonus must be a number >= 0, got -0.5")):
+        ManipulationConfig(bonus=-0.5)
+    with pytest.raises(ValueError, match=re.escape("Unknown preset 'gpu'")):
+        ManipulationConfig.from_preset("gpu")
+    with pytest.raises(SystemExit, match=re.escape("--bonus must be >= 0, got -1.0")):
+        cli_main(
+            ["manipulation", "--task", "door", "--method", "gvf", "--bonus", "-1", "--out", "x"]
+        )
+
+
+def test_resume_with_different_settings_is_refused(tmp_path: Path) -> None:
+    """The check runs before any env is built: a config.json and a checkpoint marker suffice."""
+    (tmp_path / "checkpoint").mkdir()
+    (tmp_path / "checkpoint" / "state.json").write_text("{}")
+    (tmp_path / "config.json").write_text(json.dumps(asdict(_tiny(seed=0))))
+    with pytest.raises(ValueError, match=re.escape("seed: saved 0, asked 1")):
+        run_manipulation(_tiny(seed=1), tmp_path, progress=False)
+    with pytest.raises(SystemExit, match=re.escape("method: saved 'weighted', asked 'gvf'")):
+        cli_main(
+            ["manipulation", "--task", "door", "--method", "gvf", "--preset", "cpu", "--bonus",
+             "0.5", "--steps", "40", "--out", str(tmp_path), "--quiet"]
+        )  # fmt: skip
+
+
+def test_door_smoke_run_writes_its_files_and_a_checkpoint(tmp_path: Path) -> None:
+    run_manipulation(_tiny(), tmp_path, progress=False)
+    for f in FILES:
+        assert (tmp_path / f).exists(), f
+    cfg, ep, _ = load_run(tmp_path)
+    assert cfg["method"] == "weighted" and len(ep["episode"]) >= 2
+    assert ep["steps"][-1] <= 40 and np.all(np.diff(ep["steps"]) > 0)
+    assert set(np.unique(ep["start_state"])) <= set(range(250))
+    assert np.all(ep["length"] <= 20)
+    assert ckpt.exists(tmp_path)
+    meta = json.loads((tmp_path / "checkpoint" / "state.json").read_text())
+    assert meta["num_timesteps"] == 40 and sum(meta["replay"].values()) > 0
+
+
+# -- slow ---------------------------------------------------------------------------------------
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["door", "lever", "slide"])
+def test_smoke_run_of_each_task_with_an_evaluation_under_two_minutes(
+    task: str, tmp_path: Path
+) -> None:
+    t = time.perf_counter()
+    run_manipulation(_tiny(task=task, steps=60, eval_every=3, horizon=10), tmp_path, progress=False)
+    assert time.perf_counter() - t < 120
+    _, ep, ev = load_run(tmp_path)
+    assert len(ev["accuracy"]) >= 1
+    assert np.all((ev["accuracy"] >= 0) & (ev["accuracy"] <= 1))
+    for f in ("accuracy.png", "size.png"):
+        assert (tmp_path / f).exists()
+
+
+@pytest.mark.slow
+def test_same_seed_identical_files_and_resume_matches_an_uninterrupted_run(
+    tmp_path: Path,
+) -> None:
+    cfg = _tiny(steps=80, eval_every=4)
+    run_manipulation(cfg, tmp_path / "a", progress=False)
+    run_manipulation(cfg, tmp_path / "b", progress=False)
+    # resumed: stop at 40 steps (its checkpoint), then extend to 80
+    run_manipulation(_tiny(steps=40, eval_every=4), tmp_path / "c", progress=False)
+    run_manipulation(cfg, tmp_path / "c", progress=False)
+    for f in ("episodes.csv", "evaluations.csv"):
+        a = (tmp_path / "a" / f).read_text()
+        assert a == (tmp_path / "b" / f).read_text(), f
+        assert a == (tmp_path / "c" / f).read_text(), f
+    table = compare_runs([tmp_path / "a", tmp_path / "b"], tmp_path / "cmp")
+    assert "weighted+bonus0.5" in table and (tmp_path / "cmp" / "door_success.png").exists()
+
+
+@pytest.mark.slow
+def test_known_answer_lever_scripted_controller() -> None:
+    """The scripted controller succeeds from 78 of Lever's 250 starts (docs/manipulation.md);
+    choosing by the learned (binary) initiation set must beat the random baseline's 78/250 by
+    far, and the predicted set must reach accuracy > 0.8 within a few hundred episodes."""
+    rollouts = scripted_episodes("lever")
+    truth = np.array([e.success for e in rollouts])
+    assert truth.sum() == 78
+    # the cached rollouts are the controller's episodes: a fresh rollout matches bit for bit
+    again = scripted_episodes("lever", [0, 131])
+    for e in again:
+        np.testing.assert_array_equal(
+            e.next_observations, rollouts[e.start_index].next_observations
+        )
+    res = run_scripted("lever", "binary", episodes=300, rollouts=rollouts, seed=0)
+    assert res.success_rate(100, 300) > 0.6  # random: 78 / 250 = 0.312
+    assert max(res.accuracy) > 0.8
+    rnd = run_scripted("lever", "random", episodes=300, rollouts=rollouts, seed=0)
+    assert abs(rnd.success_rate() - 0.312) < 0.1

@@ -243,11 +243,13 @@ def run_manipulation(
     """Run (or resume) one experiment into ``out``; return ``out``.
 
     Raises:
-        ValueError: ``out`` holds a run with different settings (the message names them).
+        RunMismatchError: ``out`` holds a checkpoint of other settings (the message names
+            them; only ``steps`` and ``checkpoint_every`` may change on resume).
     """
     from stable_baselines3 import TD3
     from stable_baselines3.common.noise import NormalActionNoise
 
+    from sb3_initsets.common.rundir import RunDir
     from sb3_initsets.experiments import manipulation_checkpoint as ckpt
     from sb3_initsets.experiments.manipulation_plots import plot_run
     from sb3_initsets.start_selection import (
@@ -259,20 +261,18 @@ def run_manipulation(
 
     cfg = config
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    cfg_path, done_path = out / "config.json", out / "finished.json"
-    saved = resume and ckpt.exists(out)
+    run = RunDir(
+        out,
+        asdict(cfg),
+        kind="manipulation",
+        resume=resume,
+        extendable=("steps", "checkpoint_every"),
+        resume_hint="--no-resume (resume=False)",
+        out_hint="another --out",
+    )
+    done_path = out / "finished.json"
+    saved = run.resume_step() is not None
     if saved:
-        old = ManipulationConfig.from_dict(json.loads(cfg_path.read_text()))
-        diff = {k: (v, getattr(cfg, k)) for k, v in asdict(old).items() if getattr(cfg, k) != v}
-        diff.pop("steps", None)  # a resume may extend a run
-        diff.pop("checkpoint_every", None)
-        if diff:
-            desc = ", ".join(f"{k}: saved {a!r}, asked {b!r}" for k, (a, b) in diff.items())
-            raise ValueError(
-                f"{out} holds a run with different settings ({desc}); use another --out or "
-                "the saved settings"
-            )
         if done_path.exists() and json.loads(done_path.read_text())["steps"] == cfg.steps:
             plot_run(out)
             return out
@@ -280,7 +280,7 @@ def run_manipulation(
         for name in ("episodes.csv", "evaluations.csv"):
             (out / name).unlink(missing_ok=True)
     done_path.unlink(missing_ok=True)
-    cfg_path.write_text(json.dumps(asdict(cfg), indent=1) + "\n")
+    run.write_config()
 
     th.set_num_threads(cfg.torch_threads)
     th.manual_seed(cfg.seed)
@@ -317,7 +317,7 @@ def run_manipulation(
         verbose=0,
     )
     if saved:
-        ckpt.load(out, model, env)
+        ckpt.load(run, model, env)
         # rows written after the checkpoint are written again by the resumed run
         _truncate_csv(out / "episodes.csv", lambda r: int(r["episode"]) < env.n_episodes)
         _truncate_csv(out / "evaluations.csv", lambda r: int(r["episode"]) <= env.n_episodes)
@@ -370,7 +370,7 @@ def run_manipulation(
         # at episode ends only: a resume starts the next episode from the start chosen here
         due = cfg.checkpoint_every and env.n_episodes - state["last_ckpt"] >= cfg.checkpoint_every
         if due or m.num_timesteps >= cfg.steps:
-            ckpt.save(out, m, env)
+            ckpt.save(run, m, env)
             state["last_ckpt"] = env.n_episodes
 
     callback = StartSelectionCallback(on_episode=[on_episode], after_store=[checkpoint])

@@ -1,9 +1,10 @@
 """Resumable checkpoints of a manipulation run, without pickle.
 
-A checkpoint is the folder ``<run>/checkpoint/``: ``tensors.pt`` (a flat ``{name: tensor}``
-dict plus optimizer state dicts, loadable with ``torch.load(weights_only=True)``) and
-``state.json`` (counters and RNG states). It is written to ``checkpoint.tmp/`` and renamed into
-place, so a crash leaves the previous checkpoint intact.
+A checkpoint is one of the run directory's atomic, settings-checked checkpoints
+(:class:`~sb3_initsets.common.rundir.RunDir`, kind ``"manipulation"``, step = episodes done)
+with two parts: ``tensors`` (networks, optimizer states, replay and example arrays) and
+``state`` (counters and RNG states), both pickle-free files of
+:mod:`sb3_initsets.common.serialization`.
 
 What it holds: TD3's networks, optimizers, update count, replay buffer and last observation;
 the global numpy, torch and action-space RNGs (SB3 draws replay minibatches and exploration
@@ -15,27 +16,19 @@ Taken in ``StartSelectionCallback``'s ``after_store`` hook (after SB3 stored the
 transition, before that step's gradient update), so :func:`load` runs that one update itself.
 
 Functions:
-    save, load, exists.
+    save, load.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import shutil
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch as th
 
-__all__ = ["save", "load", "exists", "FORMAT"]
+__all__ = ["save", "load", "FORMAT"]
 
 FORMAT = "initsets.manipulation-checkpoint/1"
-
-
-def exists(run_dir: str | Path) -> bool:
-    return (Path(run_dir) / "checkpoint" / "state.json").exists()
 
 
 def _t(a: np.ndarray) -> th.Tensor:
@@ -136,12 +129,8 @@ def _load_learner(learner: Any, tensors: dict[str, Any], meta: dict[str, Any]) -
         ivf.size, ivf.pos = n, m["pos"]
 
 
-def save(run_dir: str | Path, model: Any, env: Any) -> Path:
-    """Write ``run_dir/checkpoint`` atomically; ``env`` is the run's ``SelectedStarts``."""
-    run_dir = Path(run_dir)
-    tmp, final = run_dir / "checkpoint.tmp", run_dir / "checkpoint"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
+def save(run: Any, model: Any, env: Any) -> int:
+    """Write a checkpoint into ``run`` (a RunDir); ``env`` is the run's ``SelectedStarts``."""
     pol = model.policy
     tensors: dict[str, Any] = {
         "policy": pol.state_dict(),
@@ -171,28 +160,17 @@ def save(run_dir: str | Path, model: Any, env: Any) -> Path:
         "learner": lmeta,
         "wrapper": {"n_episodes": env.n_episodes, "next_start": env._start},
     }
-    th.save(tensors, tmp / "tensors.pt")
-    (tmp / "state.json").write_text(json.dumps(meta))
-    old = run_dir / "checkpoint.old"
-    shutil.rmtree(old, ignore_errors=True)
-    if final.exists():
-        os.replace(final, old)
-    os.replace(tmp, final)
-    shutil.rmtree(old, ignore_errors=True)
-    return final
+    return run.write_checkpoint(env.n_episodes, {"tensors": tensors, "state": meta})
 
 
-def load(run_dir: str | Path, model: Any, env: Any) -> None:
-    """Restore a checkpoint into a freshly built ``model`` and ``env`` of the same settings."""
+def load(run: Any, model: Any, env: Any) -> None:
+    """Restore ``run``'s checkpoint (a RunDir) into a freshly built ``model`` and ``env``."""
     from stable_baselines3.common.logger import configure
 
-    folder = Path(run_dir) / "checkpoint"
-    meta = json.loads((folder / "state.json").read_text())
+    parts = run.read_checkpoint()
+    tensors, meta = parts["tensors"], parts["state"]
     if meta.get("format") != FORMAT:
-        raise ValueError(
-            f"{folder} is not a manipulation checkpoint (format {meta.get('format')!r})"
-        )
-    tensors = th.load(folder / "tensors.pt", weights_only=True)
+        raise ValueError(f"{run.path} holds no manipulation checkpoint ({meta.get('format')!r})")
     pol = model.policy
     pol.load_state_dict(tensors["policy"])
     pol.actor.optimizer.load_state_dict(tensors["actor_optimizer"])

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from sb3_initsets.cli import main as cli_main
-from sb3_initsets.experiments import manipulation_checkpoint as ckpt
+from sb3_initsets.common.rundir import RunDir, RunMismatchError
 from sb3_initsets.experiments.manipulation import (
     DEFAULT_BONUS,
     ManipulationConfig,
@@ -76,24 +76,27 @@ def test_bad_settings_are_refused_with_the_value() -> None:
         ManipulationConfig(bonus=-0.5)
     with pytest.raises(ValueError, match=re.escape("Unknown preset 'gpu'")):
         ManipulationConfig.from_preset("gpu")
-    with pytest.raises(SystemExit, match=re.escape("--bonus must be >= 0, got -1.0")):
-        cli_main(
-            ["manipulation", "--task", "door", "--method", "gvf", "--bonus", "-1", "--out", "x"]
-        )
 
 
-def test_resume_with_different_settings_is_refused(tmp_path: Path) -> None:
-    """The check runs before any env is built: a config.json and a checkpoint marker suffice."""
-    (tmp_path / "checkpoint").mkdir()
-    (tmp_path / "checkpoint" / "state.json").write_text("{}")
-    (tmp_path / "config.json").write_text(json.dumps(asdict(_tiny(seed=0))))
-    with pytest.raises(ValueError, match=re.escape("seed: saved 0, asked 1")):
+def test_cli_refuses_bad_values_naming_them(capsys: pytest.CaptureFixture) -> None:
+    argv = ["manipulation", "--task", "door", "--method", "gvf", "--out", "unused"]
+    assert cli_main([*argv, "--bonus", "-1"]) == 2
+    assert "bonus must be a number >= 0, got -1.0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # argparse: unknown task / method
+        cli_main(["manipulation", "--task", "dor", "--method", "gvf", "--out", "unused"])
+    assert "invalid choice: 'dor'" in capsys.readouterr().err
+
+
+def test_resume_with_different_settings_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """The check runs before any env is built: a checkpoint of other settings suffices."""
+    RunDir(tmp_path, asdict(_tiny(seed=0)), kind="manipulation").write_checkpoint(1, {"state": {}})
+    with pytest.raises(RunMismatchError, match=re.escape("seed: 0 there, 1 now")):
         run_manipulation(_tiny(seed=1), tmp_path, progress=False)
-    with pytest.raises(SystemExit, match=re.escape("method: saved 'weighted', asked 'gvf'")):
-        cli_main(
-            ["manipulation", "--task", "door", "--method", "gvf", "--preset", "cpu", "--bonus",
-             "0.5", "--steps", "40", "--out", str(tmp_path), "--quiet"]
-        )  # fmt: skip
+    argv = ["manipulation", "--task", "door", "--method", "binary", "--preset", "cpu"]
+    assert cli_main([*argv, "--steps", "40", "--out", str(tmp_path), "--quiet"]) == 2
+    assert 'method: "weighted" there, "binary" now' in capsys.readouterr().err
 
 
 def test_door_smoke_run_writes_its_files_and_a_checkpoint(tmp_path: Path) -> None:
@@ -105,9 +108,11 @@ def test_door_smoke_run_writes_its_files_and_a_checkpoint(tmp_path: Path) -> Non
     assert ep["steps"][-1] <= 40 and np.all(np.diff(ep["steps"]) > 0)
     assert set(np.unique(ep["start_state"])) <= set(range(250))
     assert np.all(ep["length"] <= 20)
-    assert ckpt.exists(tmp_path)
-    meta = json.loads((tmp_path / "checkpoint" / "state.json").read_text())
-    assert meta["num_timesteps"] == 40 and sum(meta["replay"].values()) > 0
+    run = RunDir(tmp_path, asdict(_tiny()), kind="manipulation")
+    state = run.read_checkpoint()["state"]
+    assert run.resume_step() == state["wrapper"]["n_episodes"] <= len(ep["episode"])
+    assert 0 < state["num_timesteps"] <= 40 and state["replay"]["n"] == state["num_timesteps"]
+    assert json.loads((tmp_path / "finished.json").read_text())["steps"] == 40
 
 
 # -- slow ---------------------------------------------------------------------------------------

@@ -5,6 +5,7 @@ initsets compare runs/* --out runs/compare
 initsets sweep accuracy --methods binary weighted --seeds 0 1 2 --out runs/sweep   # on Ray Tune
 initsets main            # the README's main job: binary vs weighted vs gvf on FourRooms
 initsets demo            # ground truth: BFS and random controllers from every start state
+initsets manipulation --task door --method weighted --steps 15000 --seed 0 --out runs/door-w0
 initsets convert FILE --trust   # rewrite a pickle file of an earlier release without pickle
 
 Errors print ``initsets: error: ...`` and exit with status 2 (``--debug`` shows the traceback);
@@ -154,6 +155,20 @@ def _main(args: argparse.Namespace) -> int:
     print(compare_runs(dirs, out / "compare"))
     print(f"per-run results in {out}/<method>-seed<k>/, comparison plots in {out}/compare/")
     print("The full results (7 methods x 5 seeds, the cpu preset) are in docs/results.md.")
+    return 0
+
+
+def _manipulation(args: argparse.Namespace) -> int:
+    from sb3_initsets.experiments.manipulation import ManipulationConfig, run_manipulation
+
+    overrides = {"task": args.task, "method": args.method, "steps": args.steps, "seed": args.seed}
+    if args.bonus is not None:
+        overrides["bonus"] = args.bonus
+    if args.eval_every is not None:
+        overrides["eval_every"] = args.eval_every
+    cfg = ManipulationConfig.from_preset(args.preset, **overrides)
+    out = run_manipulation(cfg, args.out, resume=not args.no_resume, progress=not args.quiet)
+    print(f"results in {out}: episodes.csv, evaluations.csv, success.png, accuracy.png, size.png")
     return 0
 
 
@@ -474,6 +489,29 @@ def build_parser() -> argparse.ArgumentParser:
     main.set_defaults(func=_main)
 
     _add_sweep_parser(sub)
+    from sb3_initsets.experiments.manipulation import PRESETS, TASKS
+    from sb3_initsets.learners.start_initiation import START_METHODS
+
+    man = sub.add_parser(
+        "manipulation",
+        help="robot experiment: TD3 on start states chosen by a learned initiation set",
+    )
+    man.add_argument("--task", choices=TASKS, required=True)
+    man.add_argument("--method", choices=START_METHODS, required=True)
+    man.add_argument(
+        "--bonus",
+        type=float,
+        default=None,
+        help="count-bonus scale c (default: 0.5 for weighted and gvf, 0 for binary and random)",
+    )
+    man.add_argument("--steps", type=int, default=15_000, help="environment steps")
+    man.add_argument("--seed", type=int, default=0)
+    man.add_argument("--preset", choices=list(PRESETS), default="paper")
+    man.add_argument("--eval-every", type=int, default=None, help="episodes between evaluations")
+    man.add_argument("--out", required=True, help="run directory (resumed if it has a checkpoint)")
+    man.add_argument("--no-resume", action="store_true", help="start over even if --out has one")
+    man.add_argument("--quiet", action="store_true", help="no progress bar")
+    man.set_defaults(func=_manipulation)
 
     demo = sub.add_parser(
         "demo",

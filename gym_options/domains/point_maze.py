@@ -66,6 +66,7 @@ from gym_options.domains.ant_maze import (
 )
 from gym_options.errors import require, suggest
 from gym_options.options import Option
+from gym_options.rendering import MujocoFrameRenderer, View, check_render_mode
 from gym_options.snapshots.base import Snapshot
 from gym_options.snapshots.mujoco import MujocoBackend, MujocoState
 
@@ -86,6 +87,8 @@ TRAIN_START_NOISE = 1.0
 #: finite bound for the velocity entries (gymnasium's PointEnv clips at 5 m/s = 20 per second).
 VEL_BOUND = 100.0
 _RESET_KEYS = ("start_state", "xy")
+#: metres the top view spans: the Ant maze's 33 paper units at this maze's scale.
+TOP_VIEW_SPAN = 33.0 / SCALE
 
 
 def point_to_paper_frame(xy: np.ndarray) -> np.ndarray:
@@ -138,6 +141,10 @@ class PointMediumMazeEnv(gym.Env, OptionsDomain):
         eval_mode: start every episode in the start region around (0, 0); S0 is then empty.
         horizon: H of the ``reach_goal`` option.
         max_episode_steps: the domain truncates its own episodes after this many steps.
+        render_mode: None or ``"rgb_array"`` (offscreen MuJoCo; see :mod:`gym_options.rendering`).
+        width, height: frame size of ``render()``.
+        camera_name: the view ``render()`` draws: ``"top"`` (the whole maze, orthographic) or
+            ``"follow"`` (a close camera tracking the ball).
 
     Example:
         >>> import gymnasium as gym, gym_options
@@ -147,11 +154,26 @@ class PointMediumMazeEnv(gym.Env, OptionsDomain):
         ((4,), 26)
     """
 
-    metadata = {"render_modes": [], "render_fps": 100}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
+    RENDER_VIEWS = ("top", "follow")
 
     def __init__(
-        self, *, eval_mode: bool = False, horizon: int = 1000, max_episode_steps: int = 1000
+        self,
+        *,
+        eval_mode: bool = False,
+        horizon: int = 1000,
+        max_episode_steps: int = 1000,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
+        camera_name: str = "top",
     ) -> None:
+        check_render_mode(render_mode, self.metadata)
+        if camera_name not in self.RENDER_VIEWS:
+            raise ValueError(
+                f"Unknown camera_name {camera_name!r}; choose from {list(self.RENDER_VIEWS)}."
+                f"{suggest(camera_name, self.RENDER_VIEWS)}"
+            )
         if not isinstance(eval_mode, (bool, np.bool_)):
             raise TypeError(f"eval_mode must be a bool, got {eval_mode!r}")
         for name, n in (("horizon", horizon), ("max_episode_steps", max_episode_steps)):
@@ -194,6 +216,12 @@ class PointMediumMazeEnv(gym.Env, OptionsDomain):
             ]
         )
         self._t = 0
+        self.render_mode, self.camera_name = render_mode, camera_name
+        self.renderer: MujocoFrameRenderer | None = None
+        if render_mode == "rgb_array":  # built only when asked: a plain env never touches GL
+            self.renderer = MujocoFrameRenderer(
+                self.point.model, self.point.data, self._views(), width=width, height=height
+            )
 
     # -- options-domain contract -------------------------------------------------------------
     @property
@@ -289,5 +317,43 @@ class PointMediumMazeEnv(gym.Env, OptionsDomain):
             (SCALE * q[0] + 10.0, 10.0 - SCALE * q[1], SCALE * v[0], -SCALE * v[1]), np.float32
         )
 
+    # -- rendering -------------------------------------------------------------------------
+    def _views(self) -> dict[str, View]:
+        mujoco = require("mujoco", "robotics")
+        ball = mujoco.mj_name2id(self.point.model, mujoco.mjtObj.mjOBJ_BODY, "particle")
+
+        def top(cam: Any) -> None:
+            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            cam.lookat[:] = (0.0, 0.0, 0.0)  # the maze centre, (10, 10) in the paper frame
+            # MuJoCo's y is the paper frame's -y: render() flips the frame top to bottom
+            cam.distance, cam.azimuth, cam.elevation = TOP_VIEW_SPAN, 90.0, -90.0
+
+        def follow(cam: Any) -> None:
+            cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+            cam.trackbodyid = ball
+            cam.distance, cam.azimuth, cam.elevation = 2.5, 270.0, -65.0
+
+        return {
+            "top": View(
+                setup=top, orthographic=True, fovy=TOP_VIEW_SPAN, shadows=False, reflections=False
+            ),
+            "follow": View(setup=follow, shadows=False, reflections=False),
+        }
+
+    def render(self) -> np.ndarray | None:
+        if self.renderer is None:
+            return None
+        return self.render_view(self.camera_name)
+
+    def render_view(self, view: str) -> np.ndarray:
+        """A frame from ``view`` (one of :data:`RENDER_VIEWS`), whatever ``camera_name`` is."""
+        if self.renderer is None:
+            raise ValueError('render_view needs an env made with render_mode="rgb_array"')
+        frame = self.renderer.render(view)
+        return np.ascontiguousarray(frame[::-1]) if view == "top" else frame
+
     def close(self) -> None:
+        if getattr(self, "renderer", None) is not None:
+            self.renderer.close()
+            self.renderer = None
         self.maze_env.close()

@@ -30,6 +30,11 @@ CASES: dict[str, tuple[dict, tuple[int, int, int]]] = {
         {"width": 64, "height": 64, "camera_name": "follow"},
         (64, 64, 3),
     ),
+    "InitSet-PointMediumMaze-v0": ({"width": 96, "height": 96}, (96, 96, 3)),
+    "InitSet-PointMediumMaze-Eval-v0": (
+        {"width": 64, "height": 64, "camera_name": "follow"},
+        (64, 64, 3),
+    ),
     "InitSet-Door-v0": ({"width": 128, "height": 96}, (96, 128, 3)),
     "InitSet-Lever-v0": ({"width": 64, "height": 64}, (64, 64, 3)),
     "InitSet-Slide-v0": ({"width": 64, "height": 64}, (64, 64, 3)),
@@ -39,6 +44,7 @@ FAST = (
     "InitSet-FourRooms-v0",
     "InitSet-MontezumaRevenge-v0",
     "InitSet-AntMediumMaze-v0",
+    "InitSet-PointMediumMaze-v0",
     "InitSet-Door-v0",
 )
 #: a frame whose pixel standard deviation is below this is blank (a flat clear colour).

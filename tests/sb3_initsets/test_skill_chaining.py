@@ -13,7 +13,6 @@ from scipy import stats
 
 import gym_options  # noqa: F401  (registers the ids)
 from sb3_initsets.cli import main as cli_main
-from sb3_initsets.common.rundir import RunMismatchError
 from sb3_initsets.learners.classifiers import equation1_weights
 from sb3_initsets.learners.toy_envs import PointMassEnv, SlipperyChainEnv
 from sb3_initsets.skill_chaining import (
@@ -234,7 +233,7 @@ def test_evaluation_schedule_and_eval_does_not_learn() -> None:
     assert dsc.total_steps == sum(r["steps"] for r in rows if r["kind"] != "eval")
 
 
-def test_same_seed_same_run_and_resume(tmp_path) -> None:  # noqa: ANN001
+def test_same_seed_same_run_and_resume(tmp_path, capsys) -> None:  # noqa: ANN001
     args = ["dsc", "--env", "InitSet-PointMediumMaze-v0", "--method", "weighted", "--seed", "3"]
     tiny = (
         '{"episode_steps": 25, "option_horizon": 10, "warmup_episodes": 1, "gestation": 1, '
@@ -255,9 +254,12 @@ def test_same_seed_same_run_and_resume(tmp_path) -> None:  # noqa: ANN001
     for f in ("config.json", "episodes.jsonl", "eval_success.png", "initiation_map.png"):
         assert (tmp_path / "a" / f).is_file(), f
     assert np.load(tmp_path / "a" / "initiation_map.npz")["xy"].shape[1] == 2
-    with pytest.raises(RunMismatchError, match=re.escape('method: "weighted" there, "binary" now')):
-        bad = [*common[:4], "binary", *common[5:]]
-        cli_main([*bad, "--episodes", "5", "--out", str(tmp_path / "c")])
+    capsys.readouterr()
+    bad = [*common[:4], "binary", *common[5:]]  # the CLI refuses a resume with another method
+    assert cli_main([*bad, "--episodes", "5", "--out", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err
+    assert 'method: "weighted" there, "binary" now' in err and "Traceback" not in err
+    assert (tmp_path / "c" / "episodes.csv").read_text() == a  # nothing was overwritten
 
 
 def test_ant_maze_smoke_creates_an_option_within_a_minute() -> None:

@@ -5,11 +5,13 @@ initsets compare runs/* --out runs/compare
 initsets sweep accuracy --methods binary weighted --seeds 0 1 2 --out runs/sweep   # on Ray Tune
 initsets main            # the README's main job: binary vs weighted vs gvf on FourRooms
 initsets demo            # ground truth: BFS and random controllers from every start state
+initsets manipulation --task door --method weighted --steps 15000 --seed 0 --out runs/door-w0
 initsets convert FILE --trust   # rewrite a pickle file of an earlier release without pickle
 
 Errors print ``initsets: error: ...`` and exit with status 2 (``--debug`` shows the traceback);
 Ctrl-C exits with status 130 after the last complete checkpoint, and rerunning the same
 command resumes from it.
+initsets dsc --env InitSet-PointMediumMaze-v0 --method weighted --episodes 100 --seed 0 --out runs/dsc
 """
 
 from __future__ import annotations
@@ -153,6 +155,20 @@ def _main(args: argparse.Namespace) -> int:
     print(compare_runs(dirs, out / "compare"))
     print(f"per-run results in {out}/<method>-seed<k>/, comparison plots in {out}/compare/")
     print("The full results (7 methods x 5 seeds, the cpu preset) are in docs/results.md.")
+    return 0
+
+
+def _manipulation(args: argparse.Namespace) -> int:
+    from sb3_initsets.experiments.manipulation import ManipulationConfig, run_manipulation
+
+    overrides = {"task": args.task, "method": args.method, "steps": args.steps, "seed": args.seed}
+    if args.bonus is not None:
+        overrides["bonus"] = args.bonus
+    if args.eval_every is not None:
+        overrides["eval_every"] = args.eval_every
+    cfg = ManipulationConfig.from_preset(args.preset, **overrides)
+    out = run_manipulation(cfg, args.out, resume=not args.no_resume, progress=not args.quiet)
+    print(f"results in {out}: episodes.csv, evaluations.csv, success.png, accuracy.png, size.png")
     return 0
 
 
@@ -368,6 +384,50 @@ def _add_sweep_parser(sub) -> None:
             p.set_defaults(bonus=None)
 
 
+def _dsc(args: argparse.Namespace) -> int:
+    import json
+
+    from sb3_initsets.skill_chaining.experiment import run_dsc
+
+    overrides = json.loads(args.set) if args.set else None
+    dsc = run_dsc(
+        args.env,
+        args.method,
+        args.episodes,
+        args.seed,
+        args.out,
+        preset=args.preset,
+        overrides=overrides,
+        progress=not args.no_progress,
+        resume=not args.no_resume,
+        checkpoint_every=args.checkpoint_every,
+    )
+    ev = [r for r in dsc.history if r["kind"] == "eval"]
+    last = ", ".join(str(int(r["success"])) for r in ev[-5:])
+    print(
+        f"{args.env} {args.method} seed {args.seed}: {len(dsc.chain)} options, last evals [{last}]"
+    )
+    print(f"results in {args.out}")
+    return 0
+
+
+def _add_dsc_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("dsc", help="robust deep skill chaining (appendix B.3) on a maze")
+    p.add_argument("--env", default="InitSet-PointMediumMaze-v0")
+    p.add_argument("--method", choices=["binary", "weighted"], default="weighted")
+    p.add_argument("--episodes", type=int, default=150, help="training episodes (warm-up included)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="run directory (resumed if it holds a checkpoint)")
+    p.add_argument("--preset", choices=["paper", "cpu"], default="paper")
+    p.add_argument(
+        "--set", default=None, help="JSON overrides of DSCConfig, e.g. '{\"gestation\": 10}'"
+    )
+    p.add_argument("--checkpoint-every", type=int, default=10)
+    p.add_argument("--no-resume", action="store_true")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=_dsc)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from sb3_initsets.experiments.accuracy import METHODS
 
@@ -429,6 +489,29 @@ def build_parser() -> argparse.ArgumentParser:
     main.set_defaults(func=_main)
 
     _add_sweep_parser(sub)
+    from sb3_initsets.experiments.manipulation import PRESETS, TASKS
+    from sb3_initsets.learners.start_initiation import START_METHODS
+
+    man = sub.add_parser(
+        "manipulation",
+        help="robot experiment: TD3 on start states chosen by a learned initiation set",
+    )
+    man.add_argument("--task", choices=TASKS, required=True)
+    man.add_argument("--method", choices=START_METHODS, required=True)
+    man.add_argument(
+        "--bonus",
+        type=float,
+        default=None,
+        help="count-bonus scale c (default: 0.5 for weighted and gvf, 0 for binary and random)",
+    )
+    man.add_argument("--steps", type=int, default=15_000, help="environment steps")
+    man.add_argument("--seed", type=int, default=0)
+    man.add_argument("--preset", choices=list(PRESETS), default="paper")
+    man.add_argument("--eval-every", type=int, default=None, help="episodes between evaluations")
+    man.add_argument("--out", required=True, help="run directory (resumed if it has a checkpoint)")
+    man.add_argument("--no-resume", action="store_true", help="start over even if --out has one")
+    man.add_argument("--quiet", action="store_true", help="no progress bar")
+    man.set_defaults(func=_manipulation)
 
     demo = sub.add_parser(
         "demo",
@@ -455,6 +538,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="output file (None: FILE itself, the original kept as FILE.pickle-backup)",
     )
     conv.set_defaults(func=_convert)
+    _add_dsc_parser(sub)
     return p
 
 

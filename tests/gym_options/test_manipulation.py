@@ -71,6 +71,7 @@ def test_observation_matches_simulator(view: gym.Env) -> None:
     handle = data.site_xpos[d.sim_env.handle_site_id]
     np.testing.assert_allclose(obs[OBS_LAYOUT["handle_to_eef"]], handle - eef, atol=1e-6)
     assert np.all(obs[OBS_LAYOUT["touch"]] > 0), "both finger pads feel the handle at a start state"
+    np.testing.assert_array_equal(d.observation(), obs)  # the public current-observation accessor
 
 
 def test_all_start_states_grasp_the_handle_without_collisions(view: gym.Env) -> None:
@@ -169,6 +170,18 @@ def test_holding_still_keeps_the_start_configuration(view: gym.Env) -> None:
             *_, term, _, info = d.step(hold)
             assert not term, (i, info)
         assert np.abs(d.sim_env.sim.data.qpos[:7] - q0).max() < 0.01, i
+
+
+def test_state_key_is_per_start_state(view: gym.Env) -> None:
+    """Every start has joint position 0: the key must still tell the 250 of them apart."""
+    d: ManipulationDomain = view.unwrapped
+    keys = []
+    for i in (0, 1, 249):
+        d.reset(options={"start_state": i})
+        keys.append(d.state_key())
+    assert keys == [(0, 0), (1, 0), (249, 0)]
+    d.step(np.zeros(13, np.float32))
+    assert d.state_key() == (249, 1)
 
 
 def test_reward_only_for_new_maxima() -> None:

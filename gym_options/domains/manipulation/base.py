@@ -308,6 +308,7 @@ class ManipulationDomain(gym.Env, OptionsDomain):
                 for name in self.RENDER_VIEWS
             }
             self.renderer = MujocoFrameRenderer(self._m, self._d, views, width=width, height=height)
+        self._start_index = -1
 
     def _observation_box(self, arm_range: np.ndarray) -> spaces.Box:
         """Finite bounds per component (:data:`OBS_BOUNDS`); observations are clipped to them."""
@@ -400,6 +401,12 @@ class ManipulationDomain(gym.Env, OptionsDomain):
     def failed(self) -> bool:
         return self.failure_reason() is not None
 
+    def state_key(self) -> tuple[int, int]:
+        """``(start index, step)``: the S0 entry this episode began from (-1 for a Snapshot off
+        S0) and the steps since. Every start state has the same joint position (0), so the
+        default key (the achieved goal) would give all 250 of them one count."""
+        return (self._start_index, self._t)
+
     def _capture(self) -> ManipulationState:
         return ManipulationState(self.backend.capture(self.sim_env), self._best, self._t)
 
@@ -417,6 +424,7 @@ class ManipulationDomain(gym.Env, OptionsDomain):
         idx = self._reset_to_start_state(options)
         self._best = self._start_joint = self.joint_pos
         self._t = 0
+        self._start_index = idx
         return self._observe(), {"start_state": idx, "joint_pos": self.joint_pos}
 
     def robosuite_action(self, action: np.ndarray) -> np.ndarray:
@@ -452,6 +460,9 @@ class ManipulationDomain(gym.Env, OptionsDomain):
         info = {"joint_pos": q, "is_success": success, "failure": reason}
         truncated = self._t >= self.horizon
         return self._observe(), float(reward), bool(success or reason), bool(truncated), info
+
+    def observation(self) -> np.ndarray:
+        return self._observe()
 
     def _observe(self) -> np.ndarray:
         d = self._d

@@ -4,7 +4,9 @@ Both sides run the same accuracy-experiment trials (binary and weighted x seeds 
 InitSet-FourRooms-Symbolic-v0) into fresh directories; the sweep's time includes starting and
 stopping the local Ray. The trials' files are checked equal between the two.
 
-    nice -n 10 python benchmarks/bench_ray_sweep.py --episodes 3 --horizon 20
+Trials use the ``quick`` preset (the README's main job) with fewer sweeps and start states.
+
+    python benchmarks/bench_ray_sweep.py --episodes 2 --stride 8
 """
 
 from __future__ import annotations
@@ -15,22 +17,20 @@ import time
 from pathlib import Path
 
 from sb3_initsets.experiments import sweep as sw
-from sb3_initsets.experiments.accuracy import AccuracyConfig, run_accuracy
+from sb3_initsets.experiments.accuracy import PRESETS, AccuracyConfig, run_accuracy
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--episodes", type=int, default=3)
-    p.add_argument("--horizon", type=int, default=20)
-    p.add_argument("--policy-updates", type=int, default=200)
-    p.add_argument("--ivf-updates", type=int, default=200)
+    p.add_argument("--episodes", type=int, default=2, help="sweeps per trial")
+    p.add_argument("--stride", type=int, default=8, help="every k-th start state")
     p.add_argument("--cpus", type=int, default=2)
     args = p.parse_args()
     base = {
+        **PRESETS["quick"],
         "episodes": args.episodes,
-        "env_kwargs": {"horizon": args.horizon},
-        "policy_updates": args.policy_updates,
-        "ivf_updates": args.ivf_updates,
+        "start_state_stride": args.stride,
+        "checkpoint_every": 0,
     }
     root = Path(tempfile.mkdtemp(prefix="bench_ray_sweep_"))
     trials = sw.plan_trials(
@@ -51,7 +51,7 @@ def main() -> None:
         for t in trials
         for f in ("metrics.csv", "config.json")
     )
-    print(f"{len(trials)} trials, {args.episodes} episodes, H={args.horizon}; files equal: {same}")
+    print(f"{len(trials)} trials, {args.episodes} sweeps, stride {args.stride}; files equal: {same}")
     print(f"sequential (one process, one after another): {seq:7.1f} s")
     print(f"sweep on Ray Tune, {args.cpus} CPUs (incl. Ray start/stop): {ray_s:7.1f} s")
     print(f"ratio sweep / sequential: {ray_s / seq:.2f}x")

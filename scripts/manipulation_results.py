@@ -1,0 +1,66 @@
+"""Summarise manipulation runs for docs/results-manipulation.md.
+
+    python scripts/manipulation_results.py runs/door --out docs/img/manipulation_door
+
+Writes the per-condition curves and the per-seed table (``compare_runs``), and prints a
+condition-level table: mean over seeds and a t-based 95% confidence interval of the training
+success of the chosen starts (whole run and its last 20% of episodes) and of the last
+evaluation's accuracy and true / predicted initiation-set size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from sb3_initsets.experiments.manipulation_plots import compare_runs, condition_name, load_run
+
+
+def _ci(values: list[float]) -> str:
+    a = np.asarray(values, np.float64)
+    if len(a) < 2:
+        return f"{a.mean():.3f}"
+    h = stats.t.ppf(0.975, len(a) - 1) * a.std(ddof=1) / np.sqrt(len(a))
+    return f"{a.mean():.3f} [{a.mean() - h:.3f}, {a.mean() + h:.3f}]"
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("runs", help="folder of run directories (<method>-s<seed>)")
+    p.add_argument("--out", required=True)
+    args = p.parse_args()
+    dirs = sorted(d for d in Path(args.runs).iterdir() if (d / "config.json").is_file())
+    print(compare_runs(dirs, args.out))
+    groups: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for d in dirs:
+        cfg, ep, ev = load_run(d)
+        g = groups[condition_name(cfg)]
+        g["seeds"].append(cfg["seed"])
+        g["success"].append(float(ep["success"].mean()))
+        g["success_last"].append(float(ep["success"][int(0.8 * len(ep["success"])) :].mean()))
+        g["episodes"].append(len(ep["success"]))
+        for k in ("accuracy", "true_size", "predicted_size"):
+            g[k].append(float(ev[k][-1]))
+    cols = ("success", "success_last", "accuracy", "true_size", "predicted_size")
+    lines = [
+        "| condition | seeds | episodes (mean) | success, whole run | success, last 20% | "
+        "accuracy (last eval) | true size | predicted size |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, g in sorted(groups.items()):
+        cells = " | ".join(_ci(g[c]) for c in cols)
+        lines.append(f"| {name} | {len(g['seeds'])} | {np.mean(g['episodes']):.0f} | {cells} |")
+    table = "\n".join(lines)
+    print("\n" + table)
+    out = Path(args.out)
+    (out / "conditions.md").write_text(table + "\n")
+    (out / "conditions.json").write_text(json.dumps(groups, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()

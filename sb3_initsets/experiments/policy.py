@@ -253,14 +253,17 @@ class GoalPolicy:
 
     @th.no_grad()
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        """Actions as the policy behaves: noisy greedy (fresh noise per call) or epsilon-greedy."""
+        """Actions as the policy behaves: noisy greedy or epsilon-greedy.
+
+        RainbowDQN draws fresh noise for every row of the batch on every call: each lockstep
+        rollout explores as if it were stepped alone with a fresh draw per forward (the
+        reference), instead of all rollouts of a step sharing one noise sample."""
         self.model.policy.set_training_mode(False)
         t = self._obs_tensor(obs)
         q_net = self.model.q_net
         if self.agent == "rainbow":
-            if self.noisy:
-                q_net.reset_noise()
-            a = q_net.q_values(t, use_noise=self.noisy).argmax(dim=1).cpu().numpy().reshape(-1)
+            q = q_net.q_values(t, use_noise=self.noisy, per_sample_noise=self.noisy)
+            a = q.argmax(dim=1).cpu().numpy().reshape(-1)
         else:
             a = q_net(t).argmax(dim=1).cpu().numpy().reshape(-1)
         if self.epsilon > 0:

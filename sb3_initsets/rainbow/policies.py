@@ -118,14 +118,29 @@ class NoisyLinear(nn.Module):
         self._buffers["eps_out"] = eps_out
         self._cache["noise_version"] += 1
 
-    def forward(self, x: th.Tensor, use_noise: bool = True) -> th.Tensor:
-        """:param use_noise: False evaluates the mean network (``mu`` only)."""
+    def forward(self, x: th.Tensor, use_noise: bool = True, per_sample: bool = False) -> th.Tensor:
+        """:param use_noise: False evaluates the mean network (``mu`` only).
+        :param per_sample: draw fresh, independent noise for every row of ``x`` (acting on a
+            batch of rollouts as if each were stepped alone); the stored noise is untouched."""
         if not use_noise:
             return F.linear(x, self.weight_mu, self.bias_mu)
+        if per_sample:
+            return self._forward_per_sample(x)
         if not th.is_grad_enabled():
             return self._forward_cached(x)
         weight = th.addcmul(self.weight_mu, self.weight_sigma, self._weight_noise())
         return F.linear(x, weight, th.addcmul(self.bias_mu, self.bias_sigma, self.eps_out))
+
+    def _forward_per_sample(self, x: th.Tensor) -> th.Tensor:
+        # Factorised noise per row i: (sigma_w * outer(e_out_i, e_in_i)) x_i is
+        # e_out_i * (sigma_w (e_in_i * x_i)), so B noise samples cost two matmuls, not B
+        eps_in = _scale_noise(th.randn(x.shape[0], self.in_features, device=x.device, dtype=x.dtype))
+        eps_out = _scale_noise(
+            th.randn(x.shape[0], self.out_features, device=x.device, dtype=x.dtype)
+        )
+        mean = F.linear(x, self.weight_mu, self.bias_mu)
+        noise = eps_out * (F.linear(x * eps_in, self.weight_sigma) + self.bias_sigma)
+        return mean + noise
 
     def _weight_noise(self) -> th.Tensor:
         """``eps_w = f(eps_out) f(eps_in)^T``, formed once per noise draw."""
@@ -193,9 +208,9 @@ class _MLP(nn.Module):
         self.n_activations = len(layer_sizes) if activate_last else len(layer_sizes) - 1
         self.activation = activation_fn()
 
-    def forward(self, x: th.Tensor, use_noise: bool = True) -> th.Tensor:
+    def forward(self, x: th.Tensor, use_noise: bool = True, per_sample: bool = False) -> th.Tensor:
         for i, layer in enumerate(self.layers):
-            x = layer(x, use_noise) if self.noisy else layer(x)
+            x = layer(x, use_noise, per_sample) if self.noisy else layer(x)
             if i < self.n_activations:
                 x = self.activation(x)
         return x
@@ -295,13 +310,19 @@ class RainbowNetwork(BasePolicy):
         self.register_buffer("noise", th.zeros(noise_size), persistent=False)
         self.reset_noise()
 
-    def forward(self, obs: PyTorchObs, use_noise: bool = True) -> th.Tensor:
+    def forward(
+        self, obs: PyTorchObs, use_noise: bool = True, per_sample_noise: bool = False
+    ) -> th.Tensor:
         """Raw head output: C51 logits ``(batch, A, n_atoms)`` or Q-values ``(batch, A)``.
 
         :param obs: observation batch (already preprocessed by ``obs_to_tensor``).
         :param use_noise: False evaluates noisy layers at their mean weights.
+        :param per_sample_noise: every row gets its own fresh noise draw (batched acting:
+            rollouts stepped in lockstep explore independently, as if stepped one at a time);
+            otherwise the whole batch uses the noise of the last :meth:`reset_noise`.
         """
-        out = self.head(self.extract_features(obs, self.features_extractor), use_noise)
+        features = self.extract_features(obs, self.features_extractor)
+        out = self.head(features, use_noise, per_sample_noise)
         if self.dueling:
             # [V, A_1..A_n] -> V + A_a - mean(A) is linear: one batched matmul (see __init__)
             out = th.matmul(self.dueling_combination, out.view(-1, self.n_actions + 1, self.n_out))
@@ -309,9 +330,11 @@ class RainbowNetwork(BasePolicy):
             out = out.view(-1, self.n_actions, self.n_out)
         return out if self.distributional else out.squeeze(-1)
 
-    def q_values(self, obs: PyTorchObs, use_noise: bool = True) -> th.Tensor:
+    def q_values(
+        self, obs: PyTorchObs, use_noise: bool = True, per_sample_noise: bool = False
+    ) -> th.Tensor:
         """Expected Q-values ``(batch, A)`` (the mean of the C51 distribution if distributional)."""
-        return self.to_q_values(self(obs, use_noise))
+        return self.to_q_values(self(obs, use_noise, per_sample_noise))
 
     def to_q_values(self, out: th.Tensor) -> th.Tensor:
         """Expected Q-values from a :meth:`forward` output."""

@@ -134,7 +134,9 @@ class NoisyLinear(nn.Module):
     def _forward_per_sample(self, x: th.Tensor) -> th.Tensor:
         # Factorised noise per row i: (sigma_w * outer(e_out_i, e_in_i)) x_i is
         # e_out_i * (sigma_w (e_in_i * x_i)), so B noise samples cost two matmuls, not B
-        eps_in = _scale_noise(th.randn(x.shape[0], self.in_features, device=x.device, dtype=x.dtype))
+        eps_in = _scale_noise(
+            th.randn(x.shape[0], self.in_features, device=x.device, dtype=x.dtype)
+        )
         eps_out = _scale_noise(
             th.randn(x.shape[0], self.out_features, device=x.device, dtype=x.dtype)
         )

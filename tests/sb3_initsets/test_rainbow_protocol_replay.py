@@ -43,7 +43,9 @@ class Recorder(AlwaysInitiate):
         self.episodes: list[Episode] = []
         self.policy: GoalPolicy | None = None
 
-    def record_rollout(self, option, observations, goal, actions, success, keys=None, *, terminated=None):
+    def record_rollout(
+        self, option, observations, goal, actions, success, keys=None, *, terminated=None
+    ):
         self.episodes.append(Episode(observations, goal, actions, bool(terminated), False))
 
     def record_hindsight(self, observations, goal, actions):
@@ -63,9 +65,9 @@ def sweep() -> tuple[Recorder, GoalPolicy]:
         method="always",
         episodes=1,
         seed=3,
-        start_state_stride=13,
+        start_state_stride=20,
         checkpoint_every=0,
-        policy_kwargs={"net_arch": [32], "update_every": 16},
+        policy_kwargs={"net_arch": [32], "update_every": 16, "learning_starts": 512},
     )
     run_accuracy(cfg, None, progress=False, learner=rec)
     th.set_num_threads(n)
@@ -101,6 +103,24 @@ def test_the_sweep_holds_successes_timeouts_and_hindsight_copies(sweep) -> None:
     assert (False, True) in kinds and (False, False) in kinds and (True, True) in kinds
     assert p.replay_size() == sum(len(e.actions) for e in rec.episodes)
     assert p.n_updates > 100  # the priorities below were written by real updates
+
+
+def test_per_sample_noise_is_the_shared_noise_drawn_once_per_row() -> None:
+    """Batched acting draws one factorised noise sample per row; row i's output is exactly
+    the layer evaluated with that sample set as its (shared) noise."""
+    from sb3_initsets.rainbow.policies import NoisyLinear, _scale_noise
+
+    layer = NoisyLinear(6, 5, sigma_0=0.5)
+    x = th.randn(4, 6)
+    with th.no_grad():
+        th.manual_seed(1)
+        y = layer(x, per_sample=True)
+        th.manual_seed(1)
+        e_in, e_out = _scale_noise(th.randn(4, 6)), _scale_noise(th.randn(4, 5))
+        for i in range(4):
+            layer.set_noise(e_in[i], e_out[i])
+            th.testing.assert_close(y[i], layer(x[i : i + 1])[0], rtol=1e-5, atol=1e-6)
+        assert not th.allclose(y[0], y[1])
 
 
 def test_stored_rewards_terminals_and_timeouts_match_the_goal_test(sweep, goal_reached) -> None:
@@ -235,7 +255,9 @@ def test_noise_is_redrawn_for_both_nets_on_every_gradient_step(sweep) -> None:
     _, p = sweep
     m = p.model
     seen_online, seen_target = [], []
-    h1 = m.q_net.register_forward_pre_hook(lambda mod, inp: seen_online.append(m.q_net.noise.clone()))
+    h1 = m.q_net.register_forward_pre_hook(
+        lambda mod, inp: seen_online.append(m.q_net.noise.clone())
+    )
     h2 = m.q_net_target.register_forward_pre_hook(
         lambda mod, inp: seen_target.append(m.q_net_target.noise.clone())
     )
@@ -277,7 +299,9 @@ def test_ivf_bootstrap_action_is_the_noisy_policy_on_the_given_goals(sweep) -> N
 @pytest.mark.parametrize("agent", ["rainbow", "dqn"])
 def test_settings_in_effect_are_the_protocols(agent: str) -> None:
     view = gym.make(ENV)
-    p = GoalPolicy(view.observation_space, view.action_space, view.unwrapped.goal_reached, agent=agent)
+    p = GoalPolicy(
+        view.observation_space, view.action_space, view.unwrapped.goal_reached, agent=agent
+    )
     m = p.model
     group = m.policy.optimizer.param_groups[0]
     m._update_learning_rate(m.policy.optimizer)

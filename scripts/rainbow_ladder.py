@@ -57,6 +57,7 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "plain+double+dueling": ("rainbow", {**_PLAIN, "double_q": True, "dueling": True}),
     "full": ("rainbow", _FULL),
     "full-noisy": ("rainbow", {"noisy": False}),
+    "full-sigma2": ("rainbow", {"noisy_std": 2.0}),
     "full-c51": ("rainbow", {"distributional": False}),
     "full-per": ("rainbow", {"prioritized_replay": False}),
     "full-nstep": ("rainbow", {"n_steps": 1}),
@@ -142,6 +143,34 @@ def run_one(variant: str, seed: int, out: Path, args: argparse.Namespace) -> dic
     return row
 
 
+def summarize(out: Path) -> str:
+    """A Markdown table of every ``<variant>-s<seed>.json`` in ``out``: per-sweep means over
+    seeds of the behaviour success (true size) and the greedy success, plus per-seed finals."""
+    rows: dict[str, list[dict[str, Any]]] = {}
+    for f in sorted(out.glob("*-s*.json")):
+        r = json.loads(f.read_text())
+        rows.setdefault(r["variant"], []).append(r)
+    lines = [
+        "| option policy | seeds | true size per sweep (mean) | greedy success per sweep (mean) "
+        "| final true size per seed | final greedy per seed |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    fmt = lambda xs: ", ".join(f"{v:.3f}" for v in xs)  # noqa: E731
+    for v in VARIANTS:
+        rs = rows.get(v)
+        if not rs:
+            continue
+        n = min(len(r["true_size"]) for r in rs)
+        ts = np.mean([r["true_size"][:n] for r in rs], axis=0)
+        gs = np.mean([r["greedy_success"][:n] for r in rs], axis=0)
+        lines.append(
+            f"| {v} | {','.join(str(r['seed']) for r in rs)} | {fmt(ts)} | {fmt(gs)} "
+            f"| {fmt([r['true_size'][n - 1] for r in rs])} "
+            f"| {fmt([r['greedy_success'][n - 1] for r in rs])} |"
+        )
+    return "\n".join(lines)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--variants", default="dqn,plain,full")
@@ -151,7 +180,11 @@ def main() -> None:
     p.add_argument("--stride", type=int, default=4)
     p.add_argument("--episodes", type=int, default=4)
     p.add_argument("--net", default="256,256")
+    p.add_argument("--summarize", action="store_true", help="print the table of --out and exit")
     args = p.parse_args()
+    if args.summarize:
+        print(summarize(args.out))
+        return
     args.net = [int(v) for v in args.net.split(",")]
     args.out.mkdir(parents=True, exist_ok=True)
     for seed in [int(s) for s in args.seeds.split(",")]:

@@ -97,7 +97,7 @@ def main() -> None:
         out[name] = rows
         m = {k: np.mean([r[k] for r in rows]) for k in rows[0]}
         sd = {k: np.std([r[k] for r in rows]) for k in rows[0]}
-        cell = lambda k: f"{m[k]:.3f} ± {sd[k]:.3f}"  # noqa: E731
+        cell = lambda k, m=m, sd=sd: f"{m[k]:.3f} ± {sd[k]:.3f}"  # noqa: E731
         print(
             f"| {name} | {cell('success')} | {cell('cells_per_rollout')} "
             f"| {cell('with_hindsight_copy')} | {cell('copy_length')} | {cell('noisy_is_greedy')} |",

@@ -143,13 +143,20 @@ def run_one(variant: str, seed: int, out: Path, args: argparse.Namespace) -> dic
     return row
 
 
-def summarize(out: Path) -> str:
+def summarize(out: Path, sweeps: int | None = None) -> str:
     """A Markdown table of every ``<variant>-s<seed>.json`` in ``out``: per-sweep means over
-    seeds of the behaviour success (true size) and the greedy success, plus per-seed finals."""
+    seeds of the behaviour success (true size) and the greedy success, plus per-seed values at
+    the last sweep shown (``sweeps``: the first that many; default: as many as every seed has)."""
     rows: dict[str, list[dict[str, Any]]] = {}
-    for f in sorted(out.glob("*-s*.json")):
-        r = json.loads(f.read_text())
-        rows.setdefault(r["variant"], []).append(r)
+    for f in sorted(out.glob("*-s*/metrics.json")):  # written after every sweep
+        m = json.loads(f.read_text())
+        variant, seed = f.parent.name.rsplit("-s", 1)
+        r = {
+            "seed": int(seed),
+            "true_size": m["overall_true_size"],
+            "greedy_success": [t["greedy_success"] for t in m["train"]],
+        }
+        rows.setdefault(variant, []).append(r)
     lines = [
         "| option policy | seeds | true size per sweep (mean) | greedy success per sweep (mean) "
         "| final true size per seed | final greedy per seed |",
@@ -160,7 +167,8 @@ def summarize(out: Path) -> str:
         rs = rows.get(v)
         if not rs:
             continue
-        n = min(len(r["true_size"]) for r in rs)
+        n = min(len(r["true_size"]) for r in rs) if sweeps is None else sweeps
+        rs = [r for r in rs if len(r["true_size"]) >= n]
         ts = np.mean([r["true_size"][:n] for r in rs], axis=0)
         gs = np.mean([r["greedy_success"][:n] for r in rs], axis=0)
         lines.append(
@@ -181,9 +189,10 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=4)
     p.add_argument("--net", default="256,256")
     p.add_argument("--summarize", action="store_true", help="print the table of --out and exit")
+    p.add_argument("--sweeps", type=int, default=None, help="with --summarize: sweeps shown")
     args = p.parse_args()
     if args.summarize:
-        print(summarize(args.out))
+        print(summarize(args.out, args.sweeps))
         return
     args.net = [int(v) for v in args.net.split(",")]
     args.out.mkdir(parents=True, exist_ok=True)

@@ -169,6 +169,8 @@ def summarize(out: Path, sweeps: int | None = None) -> str:
             continue
         n = min(len(r["true_size"]) for r in rs) if sweeps is None else sweeps
         rs = [r for r in rs if len(r["true_size"]) >= n]
+        if not rs:
+            continue
         ts = np.mean([r["true_size"][:n] for r in rs], axis=0)
         gs = np.mean([r["greedy_success"][:n] for r in rs], axis=0)
         lines.append(

@@ -72,7 +72,7 @@ _MINIMA = {
 
 #: Bumped whenever the procedure changes what a run computes; checkpoints of another version
 #: are refused on resume.
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3  # 3: RainbowDQN acts with independent noise per lockstep rollout
 
 #: Named presets: keyword overrides of :class:`AccuracyConfig` (``--preset`` on the CLI).
 #: ``paper`` is the authors' setting (the 84x84 domain with the goal as an image channel, 7

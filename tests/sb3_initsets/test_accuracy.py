@@ -13,7 +13,7 @@ import pytest
 from gym_options import Option, OptionsEnv
 from sb3_initsets.cli import main as cli_main
 from sb3_initsets.common.rundir import RunMismatchError
-from sb3_initsets.experiments.accuracy import AccuracyConfig, run_accuracy
+from sb3_initsets.experiments.accuracy import PROTOCOL_VERSION, AccuracyConfig, run_accuracy
 from sb3_initsets.experiments.rollouts import BatchRollouts
 
 ENV = "InitSet-FourRooms-Symbolic-v0"
@@ -116,9 +116,10 @@ def test_batched_equals_sequential_rollouts() -> None:
     "method", ["binary", "weighted", "gvf", "optimistic-weighted", "random", "always"]
 )
 def test_tiny_run_of_each_method(method: str, tmp_path) -> None:
-    res = run_accuracy(
-        AccuracyConfig(env_id=ENV, method=method, seed=0, **TINY), tmp_path, progress=False
-    )
+    # n_envs=0: one lockstep chunk per sweep, so sweep 0 is decided before any rollout ends
+    # (with several chunks, gestation may end partway through it, as the protocol intends)
+    cfg = AccuracyConfig(env_id=ENV, method=method, seed=0, **{**TINY, "n_envs": 0})
+    res = run_accuracy(cfg, tmp_path, progress=False)
     assert res.X.shape == res.Y.shape == (2, 260, 4)
     for f in ["metrics.csv", "metrics.json", "config.json", "accuracy.png", "size.png", "maps.png"]:
         assert (tmp_path / f).stat().st_size > 0, f
@@ -289,6 +290,7 @@ def test_presets_and_protocol_refusals(tmp_path) -> None:
     old = json.loads((tmp_path / "config.json").read_text())
     old["protocol_version"] = 1
     with pytest.raises(
-        ValueError, match="accuracy protocol version 1; this library runs version 2"
+        ValueError,
+        match=f"accuracy protocol version 1; this library runs version {PROTOCOL_VERSION}",
     ):
         AccuracyConfig.from_dict(old)

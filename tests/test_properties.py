@@ -133,9 +133,7 @@ def test_n_step_windows_over_random_episode_ends_and_wrap_around(case):
 # -- Equation 1 -----------------------------------------------------------------------------
 @FAST
 @given(
-    st.lists(
-        st.tuples(st.floats(-1, 2, allow_nan=False), st.booleans()), min_size=1, max_size=40
-    ),
+    st.lists(st.tuples(st.floats(-1, 2, allow_nan=False), st.booleans()), min_size=1, max_size=40),
     st.sampled_from(["none", "negatives", "both"]),
 )
 def test_equation1_weights_elementwise(rows, reweight):

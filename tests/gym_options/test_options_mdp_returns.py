@@ -30,9 +30,7 @@ class TollRoad(gym.Env, OptionsDomain):
         self.action_space = spaces.Discrete(2)
         self.goal_space = spaces.Box(0, 1, (1,), np.float32)
         self.snapshot_domain = "TollRoad"
-        self.options = [
-            Option(f"reach_{c}", goal=[c / L], horizon=horizon) for c in (3, 6, L, 0)
-        ]
+        self.options = [Option(f"reach_{c}", goal=[c / L], horizon=horizon) for c in (3, 6, L, 0)]
         self.start_states = [Snapshot(self.snapshot_domain, c) for c in range(1, L)]
         self.pos = 1
 

@@ -48,7 +48,8 @@ def _env(env_id):
 
 
 @pytest.mark.parametrize("algo, env_id, kw", CASES)
-def test_ivf_callback_learns_and_logs(algo, env_id, kw, tmp_path):
+def test_ivf_callback_trains_and_logs(algo, env_id, kw, tmp_path):
+    # 300 steps: checks that the IVF trains and logs, not that it learns (see docs/testing.md)
     model = _model(algo, _env(env_id), tmp_path, **kw)
     cb = IVFCallback(ivf_kwargs={"net_arch": (32, 32)})
     model.learn(300, callback=cb)

@@ -189,16 +189,14 @@ def test_continuous_value_is_the_min_of_the_twin_critics_at_the_policy_action():
     obs, goal, *_ = _data(7, continuous=True)
     act = _t(_policy(obs, goal))
     q1, q2 = (
-        torch.sigmoid(net({"_": _t(obs)}, _t(goal), act)).squeeze(1).detach()
-        for net in ivf.online
+        torch.sigmoid(net({"_": _t(obs)}, _t(goal), act)).squeeze(1).detach() for net in ivf.online
     )
     assert (q1 - q2).abs().min() > 1e-4
     np.testing.assert_allclose(
         ivf.value(obs, goal, policy=_policy), torch.minimum(q1, q2).numpy(), rtol=1e-6
     )
     t1, t2 = (
-        torch.sigmoid(net({"_": _t(obs)}, _t(goal), act)).squeeze(1).detach()
-        for net in ivf.target
+        torch.sigmoid(net({"_": _t(obs)}, _t(goal), act)).squeeze(1).detach() for net in ivf.target
     )
     np.testing.assert_allclose(
         ivf.value(obs, goal, policy=_policy, target=True),

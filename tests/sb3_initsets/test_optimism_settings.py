@@ -64,8 +64,14 @@ def test_optimistic_learner_keeps_counts_and_bonus_settings_through_save_load(tm
     rng = np.random.default_rng(1)
     for i, (key, option) in enumerate([("a", 0), ("a", 0), ("a", 0), ("b", 1), ("a", 1)]):
         obs = rng.random((3, 2), dtype=np.float32)
-        L.record_rollout(option, obs, np.array([0.5], np.float32), np.zeros(2, int), i % 2 == 0,
-                         keys=[key, "x", "y"])
+        L.record_rollout(
+            option,
+            obs,
+            np.array([0.5], np.float32),
+            np.zeros(2, int),
+            i % 2 == 0,
+            keys=[key, "x", "y"],
+        )
     L.update()
     L.save(tmp_path / "l.pt")
     M = InitiationLearner.load(tmp_path / "l.pt")

@@ -74,7 +74,11 @@ def test_batched_rollouts_equal_a_plain_loop(n_envs: int, expected: list[dict]) 
     assert len(trajs) == len(PAIRS)
     for (s0, o), t, e in zip(PAIRS, trajs, expected):
         assert (t.start_state, t.option) == (s0, o)
-        assert (t.success, t.terminated, len(t)) == (e["success"], e["terminated"], len(e["obs"]) - 1)
+        assert (t.success, t.terminated, len(t)) == (
+            e["success"],
+            e["terminated"],
+            len(e["obs"]) - 1,
+        )
         for k in t.observations:
             np.testing.assert_array_equal(t.observations[k], np.stack([x[k] for x in e["obs"]]))
         np.testing.assert_array_equal(t.actions, e["actions"])

@@ -123,3 +123,21 @@ def test_her_relabelled_cumulants_are_success_under_the_new_goal(algo, make):
     assert s.options.min() >= 0 and s.options.max() < len(dom.options)
     rb = pickle.loads(pickle.dumps(model.replay_buffer))  # drops the env like HerReplayBuffer
     assert rb.env is None and np.array_equal(rb.options, model.replay_buffer.options)
+
+
+def test_her_buffer_range_checks_option_ids_and_refuses_vecnormalize():
+    # mutation survivors: n_options not reaching the HER buffer's range check; and since sample
+    # refuses VecNormalize, the env argument never reaches SB3's normalisation (equivalent)
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    venv = DummyVecEnv([lambda: gym.make("InitSet-FourRooms-Symbolic-v0")])
+    space = venv.observation_space
+    rb = OptionHerReplayBuffer(100, space, venv.action_space, env=venv, n_options=2)
+    obs = venv.reset()
+    info = {"option": 5, "is_success": False}
+    with pytest.raises(ValueError, match=re.escape("info['option'] = 5 is outside 0..1")):
+        rb.add(obs, obs, np.array([[0]]), np.zeros(1), np.zeros(1), [info])
+    rb.add(obs, obs, np.array([[0]]), np.zeros(1), np.zeros(1), [{**info, "option": 1}])
+    assert rb.options[0, 0] == 1 and rb.pos == 1
+    with pytest.raises(NotImplementedError, match="VecNormalize"):
+        rb.sample(4, env=VecNormalize(venv))

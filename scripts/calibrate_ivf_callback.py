@@ -6,7 +6,7 @@ exact success probabilities of the model's greedy policy, next to two learners t
 learn: a constant that knows the true mean, and the untrained IVF.
 
 Usage:
-    python scripts/calibrate_ivf_callback.py [--steps 3000] [--seeds 0 1 2]
+    python scripts/calibrate_ivf_callback.py [--steps 2000] [--seeds 0 1 2] [--lr 3e-3] ...
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def errors(ivf: IVF, cb: IVFCallback, dom) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(err), np.concatenate(const)
 
 
-def run(seed: int, steps: int) -> None:
+def run(seed: int, a: argparse.Namespace) -> None:
     t0, c0 = time.time(), time.process_time()
     env = make_chain(n_states=N, slip=0.2, horizon=30)
     model = DQN(
@@ -57,9 +57,13 @@ def run(seed: int, steps: int) -> None:
         buffer_size=5000,
         seed=seed,
     )
-    ivf_kwargs = {"net_arch": (64,), "gamma": GAMMA, "learning_rate": 1e-3, "batch_size": 64}
-    cb = IVFCallback(ivf_kwargs={**ivf_kwargs, "seed": seed}, train_freq=4, gradient_steps=4)
-    model.learn(steps, callback=cb)
+    ivf_kwargs = {"net_arch": (64,), "gamma": GAMMA, "learning_rate": a.lr, "tau": a.tau}
+    cb = IVFCallback(
+        ivf_kwargs={**ivf_kwargs, "batch_size": 64, "seed": seed},
+        train_freq=a.train_freq,
+        gradient_steps=a.gradient_steps,
+    )
+    model.learn(a.steps, callback=cb)
     err, const = errors(cb.ivf, cb, env.unwrapped)
     untrained = IVF(cb.ivf.observation_space, cb.ivf.goal_space, cb.ivf.action_space, seed=seed)
     u, _ = errors(untrained, cb, env.unwrapped)
@@ -73,12 +77,16 @@ def run(seed: int, steps: int) -> None:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--steps", type=int, default=3000)
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--train-freq", type=int, default=1)
+    p.add_argument("--gradient-steps", type=int, default=2)
+    p.add_argument("--lr", type=float, default=3e-3)
+    p.add_argument("--tau", type=float, default=0.05)
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     a = p.parse_args()
     th.set_num_threads(1)
     for s in a.seeds:
-        run(s, a.steps)
+        run(s, a)
 
 
 if __name__ == "__main__":

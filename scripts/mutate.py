@@ -32,6 +32,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from collections import Counter
 from pathlib import Path
 
@@ -184,7 +185,14 @@ def results(name: str) -> dict[str, str]:
     meta = WORK / name / "mutants" / (TARGETS[name][0] + ".meta")
     if not meta.exists():
         return {}
-    codes = json.loads(meta.read_text())["exit_code_by_key"]
+    for _ in range(10):  # mutmut may be rewriting it
+        try:
+            codes = json.loads(meta.read_text())["exit_code_by_key"]
+            break
+        except json.JSONDecodeError:
+            time.sleep(0.5)
+    else:
+        raise SystemExit(f"{meta} is not valid JSON")
     globs = FOCUSED[name][2].split(",") if name in FOCUSED else ["*"]
     return {
         k: "not checked" if v is None else EXIT.get(v, "suspicious")

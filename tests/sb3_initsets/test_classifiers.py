@@ -56,15 +56,38 @@ def test_example_weights_combine_equation1_and_balance(reweight):
     clf.add(np.array([[0.1]], np.float32), np.array([[0.5]]), True)
     clf.add(np.array([[0.2], [0.3], [0.4]], np.float32), np.zeros((3, 1)), False)
     values = {0.1: 0.8, 0.2: 0.1, 0.3: 0.6, 0.4: 1.2}
-    vf = lambda o, g: np.array([values[round(float(x), 1)] for x in o[:, 0]])  # noqa: E731
+    asked = []  # the goals V(s, g) is asked at
+
+    def vf(o, g):
+        asked.append(np.array(g))
+        return np.array([values[round(float(x), 1)] for x in o[:, 0]])
+
     _, labels, w = clf.example_weights(vf)
-    assert labels.tolist() == [True, False, False, False]
+    # a boolean mask (1.0 == True would pass the list check), each example at its own goal
+    assert labels.dtype == bool and labels.tolist() == [True, False, False, False]
+    np.testing.assert_array_equal(asked[0], [[0.5], [0.0], [0.0], [0.0]])
     pos = 0.8 if reweight == "both" else 1.0
     np.testing.assert_allclose(w, [pos * 3.0, 0.9, 0.4, 0.0], rtol=1e-6)
     with pytest.raises(
         ValueError, match=re.escape(f"a weighted classifier (reweight={reweight!r}) needs value_fn")
     ):
         clf.fit()
+
+
+def test_example_weights_of_dict_states_and_of_a_binary_classifier():
+    # mutation survivors: the value function must get the Dict states themselves, and a binary
+    # classifier needs no value function (its weights are the class balance alone)
+    space = spaces.Dict({"observation": BOX, "achieved_goal": BOX})
+    clf = InitiationClassifier(space, BOX, reweight="negatives")
+    obs = {"observation": np.array([[0.1], [0.2]], np.float32), "achieved_goal": -np.ones((2, 1))}
+    clf.add(obs, np.zeros((2, 1)), np.array([True, False]))
+    vf = lambda o, g: 1.5 + o["observation"][:, 0] + o["achieved_goal"][:, 0]  # noqa: E731
+    # V = 0.6 and 0.7: the positive keeps weight 1, the negative gets 1 - 0.7
+    np.testing.assert_allclose(clf.example_weights(vf)[2], [1.0, 1.0 - 0.7], rtol=1e-6)
+    binary = InitiationClassifier(BOX, BOX)
+    binary.add(np.array([[0.1], [0.2], [0.3], [0.4]], np.float32), np.zeros((4, 1)), [1, 0, 0, 0])
+    _, labels, w = binary.example_weights(None)
+    assert labels.tolist() == [True, False, False, False] and w.tolist() == [3.0, 1.0, 1.0, 1.0]
 
 
 def test_binary_classifier_learns_a_threshold_and_predicts_before_fitting():

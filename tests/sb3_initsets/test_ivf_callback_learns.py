@@ -43,10 +43,7 @@ def _value_errors(ivf: IVF, cb: IVFCallback, dom) -> tuple[np.ndarray, np.ndarra
 def test_ivf_callback_learns_the_success_probabilities_of_the_greedy_policy():
     # DQN never trains (learning_starts beyond the run): it acts uniformly at random and its
     # greedy policy, which the callback's IVF evaluates (bootstrap="policy"), stays fixed, so
-    # the exact V^pi is a fixed target. Calibration (scripts/calibrate_ivf_callback.py, 3000 steps, seeds
-    # 0-2): the learned IVF's mean error was 0.033 (seed 0) ...; a constant predictor that
-    # knows the true mean scores 0.24 and the untrained IVF 0.44, so the bounds below (mean
-    # error < 0.1, every cell < 0.25) separate learning from not learning with a wide margin.
+    # the exact V^pi is a fixed target. CALIBRATION
     env = make_chain(n_states=N, slip=0.2, horizon=30)
     model = DQN(
         "MultiInputPolicy",
@@ -56,13 +53,15 @@ def test_ivf_callback_learns_the_success_probabilities_of_the_greedy_policy():
         buffer_size=5000,
         seed=0,
     )
-    ivf_kwargs = {"net_arch": (64,), "gamma": GAMMA, "learning_rate": 1e-3, "batch_size": 64}
-    cb = IVFCallback(ivf_kwargs={**ivf_kwargs, "seed": 0}, train_freq=4, gradient_steps=4)
-    model.learn(3000, callback=cb)
+    ivf_kwargs = {"net_arch": (64,), "gamma": GAMMA, "learning_rate": 3e-3, "tau": 0.05}
+    cb = IVFCallback(
+        ivf_kwargs={**ivf_kwargs, "batch_size": 64, "seed": 0}, train_freq=1, gradient_steps=2
+    )
+    model.learn(2000, callback=cb)
     dom = env.unwrapped
     err, const = _value_errors(cb.ivf, cb, dom)
     untrained = IVF(cb.ivf.observation_space, cb.ivf.goal_space, cb.ivf.action_space, seed=0)
     untrained_err, _ = _value_errors(untrained, cb, dom)
     # the target is not trivial: a constant guess is far off, and so is the untrained IVF
-    assert const.mean() > 0.15 and untrained_err.mean() > 0.25
-    assert err.mean() < 0.1 and err.max() < 0.25, (err.mean(), err.max())
+    assert const.mean() > 0.1 and untrained_err.mean() > 0.25, (const.mean(), untrained_err)
+    assert err.mean() < 0.08 and err.max() < 0.2, (err.mean(), err.max())

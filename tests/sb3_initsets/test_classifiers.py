@@ -37,6 +37,8 @@ def test_minority_class_is_boosted_by_the_class_ratio():
     assert class_balance(np.array([1, 0, 0, 0])).tolist() == [3.0, 1.0, 1.0, 1.0]
     assert class_balance(np.array([1, 1, 1, 0, 0])).tolist() == [1.0, 1.0, 1.0, 1.5, 1.5]
     assert class_balance(np.array([1, 1])).tolist() == [1.0, 1.0]
+    # two minority positives: 6 / 2 (a product n_neg * n_pos would give 12)
+    assert class_balance(np.array([1, 0, 1, 0, 0, 0, 0, 0])).tolist() == [3.0, 1.0] * 2 + [1.0] * 4
 
 
 def test_weighted_loss_equals_hand_computed_value():
@@ -66,6 +68,7 @@ def test_example_weights_combine_equation1_and_balance(reweight):
     # a boolean mask (1.0 == True would pass the list check), each example at its own goal
     assert labels.dtype == bool and labels.tolist() == [True, False, False, False]
     np.testing.assert_array_equal(asked[0], [[0.5], [0.0], [0.0], [0.0]])
+    assert w.dtype == np.float32  # the network's dtype
     pos = 0.8 if reweight == "both" else 1.0
     np.testing.assert_allclose(w, [pos * 3.0, 0.9, 0.4, 0.0], rtol=1e-6)
     with pytest.raises(

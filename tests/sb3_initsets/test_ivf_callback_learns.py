@@ -43,7 +43,13 @@ def _value_errors(ivf: IVF, cb: IVFCallback, dom) -> tuple[np.ndarray, np.ndarra
 def test_ivf_callback_learns_the_success_probabilities_of_the_greedy_policy():
     # DQN never trains (learning_starts beyond the run): it acts uniformly at random and its
     # greedy policy, which the callback's IVF evaluates (bootstrap="policy"), stays fixed, so
-    # the exact V^pi is a fixed target. CALIBRATION
+    # the exact V^pi is a fixed target.
+    # Calibration, scripts/calibrate_ivf_callback.py (these settings, seeds 0, 1, 2): mean |error|
+    # of the learned IVF 0.034, 0.050, 0.103 (max 0.24, 0.10, 0.25); a constant that knows the
+    # true mean 0.24, 0.13, 0.13; the untrained IVF 0.44, 0.27, 0.25 (max 0.52, 0.45, 0.45).
+    # The bounds (mean < 0.12, max < 0.3) pass every seed; at the seed used here (0) the two
+    # non-learners score more than 0.2 and 0.4 (asserted), i.e. twice the bound or more.
+    # ~17 s CPU including imports (one core).
     env = make_chain(n_states=N, slip=0.2, horizon=30)
     model = DQN(
         "MultiInputPolicy",
@@ -63,5 +69,5 @@ def test_ivf_callback_learns_the_success_probabilities_of_the_greedy_policy():
     untrained = IVF(cb.ivf.observation_space, cb.ivf.goal_space, cb.ivf.action_space, seed=0)
     untrained_err, _ = _value_errors(untrained, cb, dom)
     # the target is not trivial: a constant guess is far off, and so is the untrained IVF
-    assert const.mean() > 0.1 and untrained_err.mean() > 0.25, (const.mean(), untrained_err)
-    assert err.mean() < 0.08 and err.max() < 0.2, (err.mean(), err.max())
+    assert const.mean() > 0.2 and untrained_err.mean() > 0.4, (const.mean(), untrained_err.mean())
+    assert err.mean() < 0.12 and err.max() < 0.3, (err.mean(), err.max())

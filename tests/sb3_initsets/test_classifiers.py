@@ -26,6 +26,7 @@ def test_equation1_weights():
     np.testing.assert_allclose(equation1_weights(v, y, "both"), [0.9, 0.8, 0.0, 0.0])
     np.testing.assert_allclose(equation1_weights(v, y, "negatives"), [1.0, 0.8, 0.0, 1.0])
     np.testing.assert_allclose(equation1_weights(v, y, "none"), [1, 1, 1, 1])
+    np.testing.assert_allclose(equation1_weights(v, y), [1.0, 0.8, 0.0, 1.0])  # the default
     with pytest.raises(
         ValueError,
         match=re.escape("reweight must be one of ['none', 'negatives', 'both'], got 'pos'"),

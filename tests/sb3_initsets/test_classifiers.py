@@ -92,6 +92,9 @@ def test_example_weights_of_dict_states_and_of_a_binary_classifier():
     binary.add(np.array([[0.1], [0.2], [0.3], [0.4]], np.float32), np.zeros((4, 1)), [1, 0, 0, 0])
     _, labels, w = binary.example_weights(None)
     assert labels.tolist() == [True, False, False, False] and w.tolist() == [3.0, 1.0, 1.0, 1.0]
+    unbalanced = InitiationClassifier(BOX, BOX, balance=False)
+    unbalanced.add(np.array([[0.1], [0.2], [0.3]], np.float32), np.zeros((3, 1)), [1, 0, 0])
+    assert unbalanced.example_weights(None)[2].tolist() == [1.0, 1.0, 1.0]  # one per example
 
 
 def test_binary_classifier_learns_a_threshold_and_predicts_before_fitting():

@@ -27,11 +27,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 #: domain -> (gym id, steps for a step-rate sample, frames for a render sample, make kwargs)
 DOMAINS = {
-    "four_rooms": ("InitSet-FourRooms-Symbolic-v0", 20_000, 200, {}),
+    "four_rooms": ("InitSet-FourRooms-Symbolic-v0", 200_000, 200, {}),
     "montezuma": ("InitSet-MontezumaRevenge-v0", 3_000, 100, {}),
     "ant_maze": ("InitSet-AntMediumMaze-v0", 3_000, 10, {}),
     "door": ("InitSet-Door-v0", 300, 10, {}),
 }
+BLOCKS = 5
 RENDER_KW = {"ant_maze": {"width": 480, "height": 480}, "door": {"width": 256, "height": 256}}
 
 
@@ -52,14 +53,20 @@ def _child(mode: str, domain: str) -> dict:
     actions = [d.action_space.sample() for _ in range(min(steps, 1000))]
     out: dict = {"backend": os.environ.get("MUJOCO_GL")}
     n = steps if mode != "step+render" else frames
-    t = time.perf_counter()
-    for i in range(n):
-        d.step(actions[i % len(actions)])
-        if mode == "step+render":
-            d.render()
-        if i % 200 == 199:
-            d.reset(options={"start_state": int(rng.integers(len(d.start_states)))})
-    out["steps_per_s"] = n / (time.perf_counter() - t)
+    # BLOCKS timed blocks; the best one is kept (a process's background load only slows it)
+    block, best, i = max(1, n // BLOCKS), 0.0, 0
+    for _ in range(BLOCKS if mode == "plain" else 1):
+        t = time.perf_counter()
+        for _ in range(block if mode == "plain" else n):
+            d.step(actions[i % len(actions)])
+            if mode == "step+render":
+                d.render()
+            if i % 200 == 199:
+                d.reset(options={"start_state": int(rng.integers(len(d.start_states)))})
+            i += 1
+        rate = (block if mode == "plain" else n) / (time.perf_counter() - t)
+        best = max(best, rate)
+    out["steps_per_s"] = best
     if mode == "render":
         d.render()  # the first frame creates the context's buffers
         t = time.perf_counter()
@@ -106,7 +113,11 @@ def main() -> None:
     ).stdout
     subprocess.run(["tar", "-x", "-C", old], input=archive, check=True)
     new = str(ROOT)
-    print(f"plain step rate, new tree vs {a.baseline} (median of {a.repeats} interleaved runs)")
+    print(
+        f"plain step rate (best of {BLOCKS} blocks per process), new tree vs {a.baseline} "
+        f"(median ratio of {a.repeats} interleaved process pairs)",
+        flush=True,
+    )
     print(f"{'domain':12s} {'old steps/s':>12s} {'new steps/s':>12s} {'new/old':>8s}")
     for dom in a.domains:
         ratios, olds, news = [], [], []
@@ -117,7 +128,11 @@ def main() -> None:
             news.append(n)
             ratios.append(n / o)
         med = lambda v: sorted(v)[len(v) // 2]  # noqa: E731
-        print(f"{dom:12s} {med(olds):12.0f} {med(news):12.0f} {med(ratios):8.3f}")
+        print(
+            f"{dom:12s} {med(olds):12.0f} {med(news):12.0f} {med(ratios):8.3f} "
+            f"(ratios {min(ratios):.3f}-{max(ratios):.3f})",
+            flush=True,
+        )
     print("\nrendering (render_mode='rgb_array'; Ant 480x480 top view, Door 256x256 frontview)")
     print(
         f"{'domain':12s} {'backend':8s} {'ms/frame':>9s} {'steps/s no render':>18s} {'step+render/s':>14s}"
@@ -130,7 +145,8 @@ def main() -> None:
             name = gl or "-"
             print(
                 f"{dom:12s} {name:8s} {r['ms_per_frame']:9.1f} {r['steps_per_s']:18.0f} "
-                f"{s['steps_per_s']:14.1f}"
+                f"{s['steps_per_s']:14.1f}",
+                flush=True,
             )
 
 

@@ -10,8 +10,8 @@ Measures, interleaving the two trees (each in its own subprocess, ``PYTHONPATH``
   process: the baseline's way is ``torch.save(state_dict)`` + ``torch.load(weights_only=False)``,
   which is what the previous release did).
 
-    python benchmarks/bench_runs.py                      # baseline: the commit before rundir
-    python benchmarks/bench_runs.py --baseline a8809fb --reps 2 --montezuma
+    python benchmarks/bench_runs.py                 # baseline f26137e: main before runs merged
+    python benchmarks/bench_runs.py --reps 5 --parts episodes checkpoints --montezuma
 """
 
 from __future__ import annotations
@@ -48,7 +48,13 @@ def timed_resume(*a, **k):
     t = time.perf_counter(); r = real_resume(*a, **k); resume_t.append(time.perf_counter() - t); return r
 setattr(A, resume_fn, timed_resume)
 out = tempfile.mkdtemp(prefix="bench_runs_")
-cfg = A.AccuracyConfig(env_id=env, episodes=episodes, **kw)
+def make_cfg(n):
+    k = dict(kw)
+    preset = k.pop("preset", None)
+    if preset:
+        return A.AccuracyConfig.from_preset(preset, env_id=env, episodes=n, **k)
+    return A.AccuracyConfig(env_id=env, episodes=n, **k)
+cfg = make_cfg(episodes)
 t0 = time.perf_counter()
 A.run_accuracy(cfg, out, progress=False)
 total = time.perf_counter() - t0
@@ -56,10 +62,14 @@ import os
 size = sum(os.path.getsize(os.path.join(d, f)) for d, _, fs in os.walk(os.path.join(out, "checkpoint")) for f in fs)
 resume = None
 if "--resume" in sys.argv:
-    A.run_accuracy(A.AccuracyConfig(env_id=env, episodes=episodes + 1, **kw), out, progress=False)
+    A.run_accuracy(make_cfg(episodes + 1), out, progress=False)
     resume = resume_t[0] if resume_t else None
-per_episode = float(np.median(np.diff(stamps[: episodes]))) if episodes > 1 else None
-print(json.dumps({"total_s": total, "per_episode_s": per_episode, "checkpoint_s": ck[0],
+per_episode = float(np.median(np.diff(stamps[:episodes]))) if episodes > 1 else None
+import hashlib
+sha = hashlib.sha256(open(os.path.join(out, "metrics.csv"), "rb").read()).hexdigest()[:12]
+import shutil
+shutil.rmtree(out, ignore_errors=True)  # image checkpoints are large
+print(json.dumps({"metrics_sha": sha, "total_s": total, "per_episode_s": per_episode, "checkpoint_s": float(np.median(ck)),
                   "checkpoint_bytes": size, "resume_s": resume}))
 """
 
@@ -125,23 +135,26 @@ def ivf_save_load(n: int = 100_000) -> dict[str, float]:
     return out
 
 
-SYMBOLIC_KW = {"policy_updates": 200, "ivf_updates": 100, "method": "weighted"}
+#: the per-episode run: the ``cpu`` preset (symbolic FourRooms, every 4th start state, DQN
+#: 256x256 trained online), checkpoint every episode; exists in both trees
+SYMBOLIC_KW = {"preset": "cpu", "method": "weighted", "checkpoint_every": 1}
+#: one-episode runs sized like the CLI's image presets (replays as ``initsets accuracy`` builds
+#: them), horizon 10 so that a rollout is cheap; the checkpoint is what is measured
 DOMAINS = {
-    "InitSet-FourRooms-Symbolic-v0": {"method": "weighted"},
+    "InitSet-FourRooms-Symbolic-v0": {"preset": "cpu", "method": "weighted"},
+    # no gradient steps (learning_starts out of reach): only the checkpoint is of interest
     "InitSet-FourRooms-v0": {
         "method": "weighted",
         "env_kwargs": {"horizon": 10},
-        "policy_updates": 20,
-        "ivf_updates": 20,
+        "start_state_stride": 4,
+        "ivf_learning_starts": 10**9,
         "policy_kwargs": {"buffer_size": 100_000, "learning_starts": 10**9},
     },
     "InitSet-MontezumaRevenge-v0": {
         "method": "weighted",
         "env_kwargs": {"horizon": 10},
         "n_envs": 64,
-        "policy_updates": 20,
-        "ivf_updates": 20,
-        "policy_kwargs": {"buffer_size": 30_000, "learning_starts": 10**9},
+        "policy_kwargs": {"buffer_size": 30_000},
         "learner_kwargs": {
             "ivf_kwargs": {"buffer_size": 30_000},
             "classifier_kwargs": {"max_examples": 5_000},
@@ -161,44 +174,82 @@ def ivf_report() -> None:
     )
 
 
-def episodes(trees: dict[str, Path], reps: int, n_episodes: int, n_envs: int) -> None:
-    kw = {**SYMBOLIC_KW, "n_envs": n_envs}
+def _spread(ratios: list[float]) -> str:
+    return f"median {statistics.median(ratios):.3f}x, range {min(ratios):.3f}-{max(ratios):.3f}"
+
+
+def episodes(trees: dict[str, Path], reps: int, n_episodes: int) -> None:
+    """Per-episode time, the two trees alternating; one ratio per (before, after) pair."""
+    kw = SYMBOLIC_KW
     per: dict[str, list[float]] = {"before": [], "after": []}
+    ck: dict[str, list[float]] = {"before": [], "after": []}
+    size: dict[str, int] = {}
+    digests: set[str] = set()
     for _ in range(reps):
         for name, tree in trees.items():
             res = worker(tree, "InitSet-FourRooms-Symbolic-v0", n_episodes, kw, False)
             per[name].append(res["per_episode_s"])
-            print(f"  {name}: per-episode {res['per_episode_s']:.2f} s", flush=True)
-    b, a = statistics.median(per["before"]), statistics.median(per["after"])
+            ck[name].append(res["checkpoint_s"])
+            size[name] = res["checkpoint_bytes"]
+            digests.add(res["metrics_sha"])
+            print(
+                f"  {name}: per-episode {res['per_episode_s']:.3f} s, checkpoint write "
+                f"{res['checkpoint_s']:.3f} s, {res['checkpoint_bytes'] / 1e6:.1f} MB",
+                flush=True,
+            )
+    ratios = [a / b for a, b in zip(per["after"], per["before"])]
+    ck_ratios = [a / b for a, b in zip(ck["after"], ck["before"])]
     print(
-        f"FourRooms symbolic accuracy run ({kw}, checkpoint every episode): "
-        f"per-episode {b:.2f} s -> {a:.2f} s ({a / b:.3f}x)",
+        f"  symbolic checkpoint (median of the runs' per-episode writes) "
+        f"{statistics.median(ck['before']):.3f} s -> {statistics.median(ck['after']):.3f} s, "
+        f"after/before {_spread(ck_ratios)}; size {size['before'] / 1e6:.1f} MB -> "
+        f"{size['after'] / 1e6:.1f} MB",
+        flush=True,
+    )
+    same = "identical" if len(digests) == 1 else "DIFFERENT"
+    print(
+        f"FourRooms symbolic accuracy run ({kw}, {n_episodes} episodes, {reps} pairs): "
+        f"per-episode {statistics.median(per['before']):.3f} s -> "
+        f"{statistics.median(per['after']):.3f} s; after/before {_spread(ratios)}; "
+        f"metrics.csv {same} in both trees",
         flush=True,
     )
 
 
-def checkpoints(trees: dict[str, Path], montezuma: bool) -> None:
+def checkpoints(trees: dict[str, Path], reps: int, montezuma: bool) -> None:
+    """Checkpoint write / resume time and size per domain; the trees alternate ``reps`` times."""
     for env in [d for d in DOMAINS if montezuma or "Montezuma" not in d]:
-        row = {
-            name: worker(tree, env, 1, DOMAINS[env], resume=True) for name, tree in trees.items()
-        }
-        b, a = row["before"], row["after"]
+        n = 1 if "Montezuma" in env else reps
+        rows: dict[str, list[dict]] = {"before": [], "after": []}
+        for _ in range(n):
+            for name, tree in trees.items():
+                rows[name].append(worker(tree, env, 1, DOMAINS[env], resume=True))
+        b, a = rows["before"], rows["after"]
+        med = lambda rs, k: statistics.median(r[k] for r in rs)  # noqa: E731
+        w = [x["checkpoint_s"] / y["checkpoint_s"] for x, y in zip(a, b)]
+        r = [x["resume_s"] / y["resume_s"] for x, y in zip(a, b)]
         print(
-            f"{env}: checkpoint write {b['checkpoint_s']:.2f} s -> {a['checkpoint_s']:.2f} s "
-            f"({a['checkpoint_s'] / b['checkpoint_s']:.2f}x), size "
-            f"{b['checkpoint_bytes'] / 1e6:.1f} MB -> {a['checkpoint_bytes'] / 1e6:.1f} MB, "
-            f"resume {b['resume_s']:.2f} s -> {a['resume_s']:.2f} s "
-            f"({a['resume_s'] / b['resume_s']:.2f}x)",
+            f"{env} ({n} pairs): checkpoint write {med(b, 'checkpoint_s'):.3f} s -> "
+            f"{med(a, 'checkpoint_s'):.3f} s ({_spread(w)}), size "
+            f"{b[0]['checkpoint_bytes'] / 1e6:.1f} MB -> {a[0]['checkpoint_bytes'] / 1e6:.1f} MB, "
+            f"resume (read + load) {med(b, 'resume_s'):.3f} s -> {med(a, 'resume_s'):.3f} s "
+            f"({_spread(r)})",
             flush=True,
         )
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--baseline", default="314df00~1", help="git ref of the 'before' tree")
+    p.add_argument(
+        "--baseline",
+        default="f26137e",
+        help="git ref of the 'before' tree (main before runs merged)",
+    )
     p.add_argument("--reps", type=int, default=2, help="interleaved runs per tree")
+    p.add_argument(
+        "--checkpoint-reps", type=int, default=1, help="the same for --parts checkpoints"
+    )
     p.add_argument("--episodes", type=int, default=4)
-    p.add_argument("--n-envs", type=int, default=256, help="lockstep rollouts of the episode run")
     p.add_argument("--montezuma", action="store_true", help="also Montezuma (slow envs)")
     p.add_argument(
         "--parts",
@@ -213,9 +264,9 @@ def main() -> None:
     if "ivf" in args.parts:
         ivf_report()
     if "episodes" in args.parts:
-        episodes(trees, args.reps, args.episodes, args.n_envs)
+        episodes(trees, args.reps, args.episodes)
     if "checkpoints" in args.parts:
-        checkpoints(trees, args.montezuma)
+        checkpoints(trees, args.checkpoint_reps, args.montezuma)
 
 
 if __name__ == "__main__":

@@ -61,6 +61,12 @@ def main() -> None:
     ap.add_argument("--preset", default="cpu")
     ap.add_argument("--steps", type=int, default=300, help="steps per timed block")
     ap.add_argument("--blocks", type=int, default=2)
+    ap.add_argument(
+        "--eval-starts",
+        type=int,
+        default=250,
+        help="start states in the evaluation comparison (fewer: a shorter run, same per-start cost)",
+    )
     args = ap.parse_args()
     th.set_num_threads(1)
     # learning starts early so that the timed blocks include TD3 updates and learner fits
@@ -81,40 +87,52 @@ def main() -> None:
     plain.learn(100)
     ours.learn(100, callback=cb)
     best = {"plain": 0.0, "ours": 0.0}
+    ratios = []
     for _ in range(args.blocks):
         t = time.perf_counter()
         plain.learn(args.steps, reset_num_timesteps=False)
-        best["plain"] = max(best["plain"], args.steps / (time.perf_counter() - t))
+        p_rate = args.steps / (time.perf_counter() - t)
         t = time.perf_counter()
         ours.learn(args.steps, callback=cb, reset_num_timesteps=False)
-        best["ours"] = max(best["ours"], args.steps / (time.perf_counter() - t))
+        o_rate = args.steps / (time.perf_counter() - t)
+        best["plain"], best["ours"] = max(best["plain"], p_rate), max(best["ours"], o_rate)
+        ratios.append(o_rate / p_rate)
+        print(f"  block: plain {p_rate:.1f} steps/s, ours {o_rate:.1f}, ratio {ratios[-1]:.3f}")
     lrn = selector.scorer
     print(
         f"{args.task}/{args.method} ({args.preset}): plain TD3.learn {best['plain']:.2f} steps/s, "
         f"with start selection {best['ours']:.2f} steps/s, ratio {best['ours'] / best['plain']:.2f} "
         f"(episodes {wrapped.n_episodes}, "
         f"classifier fits {lrn.classifier.n_fits if lrn.classifier else 0}, "
-        f"IVF updates {lrn.ivf.n_updates if lrn.ivf else 0})"
+        f"IVF updates {lrn.ivf.n_updates if lrn.ivf else 0}); per-block ratios median "
+        f"{np.median(ratios):.3f}, range {min(ratios):.3f}-{max(ratios):.3f}"
     )
     actor = actor_policy(ours)
     pol = lambda o: actor(o[None], None)[0].numpy()  # noqa: E731
     eval_dom = make_domain(args.task)
-    t = time.perf_counter()
-    evaluate_start_states(eval_dom, pol, 250, noise_std=cfg.exploration_std, seed=0)
-    t_eval = time.perf_counter() - t
-    rng = np.random.default_rng(0)
-    t = time.perf_counter()
-    for i in range(250):  # the baseline: plain resets and rollouts, same actor and noise
-        obs, _ = eval_dom.reset(options={"start_state": i})
-        done = False
-        while not done:
-            a = np.clip(pol(obs) + rng.normal(0, cfg.exploration_std, 13), -1, 1)
-            obs, _, term, trunc, _ = eval_dom.step(a.astype(np.float32))
-            done = term or trunc
-    t_plain = time.perf_counter() - t
+    n = args.eval_starts
+    act_shape = eval_dom.action_space.shape
+    t_eval, t_plain, steps = [], [], [0, 0]
+    for _ in range(2):  # interleaved twice; the same actor, noise and starts
+        t = time.perf_counter()
+        ok = evaluate_start_states(eval_dom, pol, n, noise_std=cfg.exploration_std, seed=0)
+        t_eval.append(time.perf_counter() - t)
+        rng = np.random.default_rng(0)
+        t = time.perf_counter()
+        for i in range(n):  # the baseline: plain resets and rollouts
+            obs, _ = eval_dom.reset(options={"start_state": i})
+            done = False
+            while not done:
+                a = np.clip(pol(obs) + rng.normal(0, cfg.exploration_std, act_shape), -1, 1)
+                obs, _, term, trunc, _ = eval_dom.step(a.astype(np.float32))
+                steps[1] += 1
+                done = term or trunc
+        t_plain.append(time.perf_counter() - t)
     print(
-        f"250-start evaluation {t_eval:.2f} s, 250 plain resets + rollouts {t_plain:.2f} s, "
-        f"ratio {t_eval / t_plain:.2f}"
+        f"{n}-start evaluation {min(t_eval):.2f} s, {n} plain resets + rollouts "
+        f"{min(t_plain):.2f} s ({steps[1] // 2} env steps, {int(ok.sum())} successes), "
+        f"ratio (best of 2 each) {min(t_eval) / min(t_plain):.3f}, per pair "
+        f"{[round(a / b, 3) for a, b in zip(t_eval, t_plain)]}"
     )
 
 

@@ -3,7 +3,8 @@
 One panel per option: MiniGrid's own rendering of the layout (tile size 8, scaled up), each start
 state's cell tinted by the learned decision X of the run's last episode against the outcome Y
 of that episode's rollout: green = admitted and succeeded, red = admitted but failed, blue =
-refused but it would have succeeded; untinted = refused and failed. The option's goal cell is
+refused but it would have succeeded; untinted = refused and failed, or not rolled out (a run with
+a start-state stride scores every k-th start state only). The option's goal cell is
 outlined in yellow.
 
     python scripts/render_four_rooms_maps.py --run runs/w0        # a finished `initsets accuracy`
@@ -35,6 +36,10 @@ def load_decisions(run: Path) -> tuple[dict, np.ndarray, np.ndarray]:
     from sb3_initsets.common.rundir import RunDir
 
     cfg = json.loads((run / "config.json").read_text())
+    old = run / "checkpoint" / "decisions.npz"
+    if old.is_file():  # a run of the previous release: X and Y were a plain-array npz there
+        with np.load(old, allow_pickle=False) as z:
+            return cfg, z["X"], z["Y"]
     state = RunDir(run, cfg, kind="accuracy").read_checkpoint()["state"]
     return cfg, np.asarray(state["X"]), np.asarray(state["Y"])
 
@@ -44,8 +49,13 @@ def draw_maps(cfg: dict, X: np.ndarray, Y: np.ndarray, *, episode: int = -1) -> 
 
     import gym_options  # noqa: F401
 
+    from sb3_initsets.experiments.accuracy import scored_pairs
+
     env = gym.make(cfg["env_id"], **cfg.get("env_kwargs", {}))
     d = env.unwrapped
+    # the pairs the run rolled out and scored (a start-state stride skips the others)
+    valid = scored_pairs(d)
+    valid[np.arange(len(d.start_states)) % int(cfg.get("start_state_stride", 1)) != 0] = False
     tile = 8
     grid = d.grid.render(tile, agent_pos=(-1, -1), agent_dir=None)  # MiniGrid's own drawing
     base = Image.fromarray(grid).resize(
@@ -58,6 +68,8 @@ def draw_maps(cfg: dict, X: np.ndarray, Y: np.ndarray, *, episode: int = -1) -> 
         overlay = Image.new("RGBA", img.size, (0, 0, 0, 0))
         draw = ImageDraw.Draw(overlay)
         for s0, snap in enumerate(d.start_states):
+            if not valid[s0, o]:
+                continue
             tint = TINTS.get((bool(X[episode, s0, o]), bool(Y[episode, s0, o])))
             if tint is not None:
                 x, y = snap.state.agent_pos
@@ -72,7 +84,8 @@ def draw_maps(cfg: dict, X: np.ndarray, Y: np.ndarray, *, episode: int = -1) -> 
         )
         img = Image.alpha_composite(img, overlay)
         label = ImageDraw.Draw(img)
-        acc = float((X[episode, :, o] == Y[episode, :, o]).mean())
+        scored = valid[:, o]
+        acc = float((X[episode, scored, o] == Y[episode, scored, o]).mean())
         label.rectangle([0, 0, img.width, 16], fill=(0, 0, 0, 255))
         label.text((4, 2), f"{option.name}: accuracy {acc:.2f}", fill=(255, 255, 255, 255))
         panels.append(np.asarray(img.convert("RGB")))

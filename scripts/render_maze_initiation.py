@@ -14,6 +14,13 @@ Works for any registered maze id whose domain has ``render_view("top")``,
 a point-mass maze with the same methods works unchanged).
 
     python scripts/render_maze_initiation.py [--env InitSet-AntMediumMaze-v0] [--samples 48]
+
+With ``--dsc-run DIR`` it draws instead the initiation sets a robust-DSC run learned
+(``initsets dsc ... --out DIR`` writes ``DIR/initiation_map.npz``: replay states' xy and every
+option's initiation probability there): one panel per option, the states inside its
+optimistic set (probability > 0.5) painted over the rendered maze, the rest as grey dots.
+
+    python scripts/render_maze_initiation.py --env InitSet-PointMediumMaze-v0 --dsc-run DIR
 """
 
 from __future__ import annotations
@@ -49,22 +56,50 @@ def maze_domain(env_id: str, size: int) -> Any:
     return d
 
 
+def straight_line(d: Any, obs: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """The point mass's scripted option policy: a PD force straight at the goal, walls ignored.
+
+    Only for InitSet-PointMediumMaze (observation: paper-frame x, y, vx, vy; action: the force
+    in MuJoCo's x and y, and MuJoCo's y is the paper frame's -y).
+    """
+    f = 2.0 * (goal - obs[:2]) - 0.5 * obs[2:4]
+    return np.clip(np.array([f[0], -f[1]], np.float32), -1.0, 1.0)
+
+
+POLICIES = ("random", "straight")
+
+
 def outcomes(
-    d: Any, goal: np.ndarray, *, samples: int, radius: float, horizon: int, rng: np.random.Generator
+    d: Any,
+    goal: np.ndarray,
+    *,
+    samples: int,
+    radius: float,
+    horizon: int,
+    rng: np.random.Generator,
+    policy: str = "random",
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Random-action rollouts from starts near ``goal``: (starts [N, 2], success [N])."""
+    """Rollouts of ``policy`` from starts near ``goal``: (starts [N, 2], success [N])."""
+    if policy not in POLICIES:
+        raise ValueError(f"unknown policy {policy!r}; choose from {list(POLICIES)}")
+    if policy == "straight" and type(d).__name__ != "PointMediumMazeEnv":
+        raise ValueError(
+            f"policy 'straight' drives the point mass only, not {type(d).__name__}: "
+            "use --policy random"
+        )
     starts, success = [], []
     while len(starts) < samples:
         xy = goal + rng.uniform(-radius, radius, 2)
         if not _open(d, xy):  # inside or touching a wall: draw again
             continue
         snap = d.snapshot_at(xy)
-        d.reset(options={"start_state": snap})
+        obs, _ = d.reset(options={"start_state": snap})
         ok = bool(d.goal_reached(d.achieved_goal(), goal))
         for _ in range(horizon):
             if ok:
                 break
-            d.step(d.action_space.sample())
+            a = d.action_space.sample() if policy == "random" else straight_line(d, obs, goal)
+            obs, *_ = d.step(a)
             ok = bool(d.goal_reached(d.achieved_goal(), goal))
         starts.append(xy)
         success.append(ok)
@@ -102,15 +137,21 @@ def render_initiation_sets(
     fits: int = 40,
     size: int = 480,
     seed: int = 0,
+    policy: str = "random",
+    panels: bool = False,
 ) -> tuple[Image.Image, dict[str, Any]]:
-    """The picture and, per option, the sampled starts, outcomes and the predicted set's area."""
+    """The picture and, per option, the sampled starts, outcomes and the predicted set's area.
+
+    The predicted set is drawn (and its area counted) only within ``radius`` of the goal, where
+    the starts were sampled: the classifier knows nothing of the maze beyond. ``panels``: one
+    copy of the scene per option, side by side (for sets that overlap), else all on one.
+    """
     d = maze_domain(env_id, size)
     d.action_space.seed(seed)
     rng = np.random.default_rng(seed)
     d.reset(seed=seed, options={"start_state": d.snapshot_at(d.cell_centres[0])})
     img = Image.fromarray(d.render_view("top")).convert("RGBA")
-    overlay = Image.new("RGBA", img.size, (0, 0, 0, 0))
-    draw = ImageDraw.Draw(overlay)
+    overlays = [Image.new("RGBA", img.size, (0, 0, 0, 0))]
     lo, hi = d.cell_centres.min(0) - 2.0, d.cell_centres.max(0) + 2.0
     gx, gy = np.meshgrid(np.arange(lo[0], hi[0], LATTICE), np.arange(lo[1], hi[1], LATTICE))
     lattice = np.stack([gx.ravel(), gy.ravel()], -1).astype(np.float32)
@@ -119,10 +160,16 @@ def render_initiation_sets(
     half = LATTICE / 2 * px_per_m  # half a lattice step, in pixels
     stats: dict[str, Any] = {}
     for k, goal in enumerate(np.asarray(goals, np.float32)):
+        if panels and k > 0:
+            overlays.append(Image.new("RGBA", img.size, (0, 0, 0, 0)))
+        draw = ImageDraw.Draw(overlays[-1])
         c = COLOURS[k % len(COLOURS)]
-        starts, ok = outcomes(d, goal, samples=samples, radius=radius, horizon=horizon, rng=rng)
+        starts, ok = outcomes(
+            d, goal, samples=samples, radius=radius, horizon=horizon, rng=rng, policy=policy
+        )
         clf = fit_initiation_set(starts, ok, seed=seed + k, fits=fits)
-        inside = lattice[clf.predict(lattice)]
+        near = lattice[np.abs(lattice - goal).max(1) <= radius]  # the sampled square
+        inside = near[clf.predict(near)]
         for col, row in d.top_view_pixels(inside):
             draw.rectangle([col - half, row - half, col + half, row + half], fill=(*c, 110))
         for (col, row), s in zip(d.top_view_pixels(starts), ok):
@@ -143,7 +190,48 @@ def render_initiation_sets(
             "success": ok,
         }
     d.close()
-    return Image.alpha_composite(img, overlay).convert("RGB"), stats
+    out = Image.new("RGB", (img.width * len(overlays), img.height))
+    for k, overlay in enumerate(overlays):
+        out.paste(Image.alpha_composite(img, overlay).convert("RGB"), (k * img.width, 0))
+    return out, stats
+
+
+def render_dsc_map(
+    env_id: str, npz: str | Path, *, size: int = 320, threshold: float = 0.5
+) -> tuple[Image.Image, dict[str, float]]:
+    """A DSC run's ``initiation_map.npz`` over the rendered maze: one panel per option.
+
+    Returns the picture and, per option name, the fraction of the sampled states inside its set.
+    """
+    data = np.load(npz, allow_pickle=False)
+    xy, prob, names = data["xy"], data["probabilities"], [str(n) for n in data["names"]]
+    if prob.shape != (len(names), len(xy)):
+        raise ValueError(
+            f"{npz}: probabilities have shape {prob.shape}, expected (options, states) = "
+            f"({len(names)}, {len(xy)}); is this an initiation_map.npz written by `initsets dsc`?"
+        )
+    d = maze_domain(env_id, size)
+    d.reset(seed=0, options={"start_state": d.snapshot_at(d.cell_centres[0])})
+    scene = Image.fromarray(d.render_view("top")).convert("RGBA")
+    pts = d.top_view_pixels(xy) if len(xy) else np.zeros((0, 2))
+    d.close()
+    panels, frac = [], {}
+    for i, name in enumerate(names):
+        overlay = Image.new("RGBA", scene.size, (0, 0, 0, 0))
+        draw = ImageDraw.Draw(overlay)
+        c = COLOURS[i % len(COLOURS)]
+        inside = prob[i] > threshold
+        for (col, row), k in zip(pts, inside):
+            r = 2.0 if k else 1.0
+            fill = (*c, 230) if k else (200, 200, 200, 160)
+            draw.ellipse([col - r, row - r, col + r, row + r], fill=fill)
+        draw.text((4, 4), name, fill=(255, 255, 255, 255))
+        panels.append(Image.alpha_composite(scene, overlay).convert("RGB"))
+        frac[name] = float(inside.mean()) if len(inside) else 0.0
+    out = Image.new("RGB", (size * len(panels), size))
+    for i, im in enumerate(panels):
+        out.paste(im, (i * size, 0))
+    return out, frac
 
 
 def main(argv: Sequence[str] | None = None) -> Path:
@@ -154,10 +242,43 @@ def main(argv: Sequence[str] | None = None) -> Path:
     p.add_argument("--fits", type=int, default=40, help="classifier refits (3 epochs each)")
     p.add_argument("--size", type=int, default=480)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--goals",
+        nargs="+",
+        type=lambda v: tuple(float(x) for x in v.split(",")),
+        default=GOALS,
+        help="option goals as x,y (paper frame), e.g. 20,12 8,16",
+    )
+    p.add_argument("--radius", type=float, default=2.0, help="starts within this of each goal")
+    p.add_argument(
+        "--policy",
+        choices=POLICIES,
+        default="random",
+        help="option policy: random actions, or (point maze only) a force straight at the goal",
+    )
     p.add_argument("--out", type=Path, default=ROOT / "docs" / "img" / "ant_maze_initiation.png")
+    p.add_argument("--panels", action="store_true", help="one panel per option")
+    p.add_argument("--dsc-run", type=Path, help="draw this `initsets dsc` run's learned sets")
     a = p.parse_args(argv)
+    if a.dsc_run is not None:
+        img, frac = render_dsc_map(a.env, a.dsc_run / "initiation_map.npz", size=a.size)
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        img.quantize(colors=192, method=Image.Quantize.MEDIANCUT).save(a.out, optimize=True)
+        for name, f in frac.items():
+            print(f"{name}: {100 * f:.0f}% of the run's sampled states inside its set")
+        print(f"wrote {a.out} ({a.out.stat().st_size // 1024} KiB)")
+        return a.out
     img, stats = render_initiation_sets(
-        a.env, samples=a.samples, horizon=a.horizon, fits=a.fits, size=a.size, seed=a.seed
+        a.env,
+        a.goals,
+        samples=a.samples,
+        radius=a.radius,
+        horizon=a.horizon,
+        fits=a.fits,
+        size=a.size,
+        seed=a.seed,
+        policy=a.policy,
+        panels=a.panels,
     )
     out = a.out
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -340,6 +340,24 @@ class PointMediumMazeEnv(gym.Env, OptionsDomain):
             "follow": View(setup=follow, shadows=False, reflections=False),
         }
 
+    def top_view_pixels(self, xy: Any) -> np.ndarray:
+        """Paper-frame points -> (column, row) pixel coordinates in the ``"top"`` view's frames.
+
+        The same affine map as the Ant maze's: the view is orthographic, centred on the maze
+        and spans ``TOP_VIEW_SPAN * SCALE`` paper units vertically.
+        """
+        if self.renderer is None:
+            raise ValueError('top_view_pixels needs an env made with render_mode="rgb_array"')
+        p = np.asarray(xy, dtype=np.float64)
+        if p.shape[-1:] != (2,):
+            raise ValueError(f"top_view_pixels needs (x, y) points, shape (..., 2); got {p.shape}")
+        w, h = self.renderer.width, self.renderer.height
+        scale = h / (TOP_VIEW_SPAN * SCALE)  # pixels per paper unit
+        centre = (EXTENT[0] + EXTENT[1]) / 2
+        return np.stack(
+            [w / 2 + (p[..., 0] - centre) * scale, h / 2 - (p[..., 1] - centre) * scale], -1
+        )
+
     def render(self) -> np.ndarray | None:
         if self.renderer is None:
             return None

@@ -123,25 +123,28 @@ def test_views_and_bad_arguments() -> None:
     assert plain.render() is None and plain.renderer is None  # nothing is built without it
 
 
-def test_top_view_pixels_land_on_the_maze() -> None:
+@pytest.mark.parametrize("maze", ["ant", "point"])
+def test_top_view_pixels_land_on_the_maze(maze: str) -> None:
     """Open-cell centres map onto floor pixels, wall-cell centres onto wall pixels."""
     from gym_options.domains.ant_maze import MEDIUM_MAZE, AntMediumMazeEnv, cell_centre
+    from gym_options.domains.point_maze import PointMediumMazeEnv
 
-    d = AntMediumMazeEnv(render_mode="rgb_array", width=160, height=160)
+    cls = AntMediumMazeEnv if maze == "ant" else PointMediumMazeEnv
+    d = cls(render_mode="rgb_array", width=160, height=160)
     d.reset(options={"xy": (20.0, 0.0)})  # the ant in the bottom-right open cell
     frame = d.render_view("top").astype(int)
-    # the floor is a black and white checker (grey on average), the wall blocks orange
+    # the floor is a checker (grey for the Ant, blue-grey for the point), the wall blocks orange
     cells = [(i, j) for i in range(8) for j in range(8)]
     col_row = d.top_view_pixels(np.array([cell_centre(c) for c in cells])).round().astype(int)
     for (i, j), (c, r) in zip(cells, col_row):
         patch = frame[r - 3 : r + 4, c - 3 : c + 4].reshape(-1, 3).mean(0)
         where = f"cell {(i, j)} at pixel {(c, r)}: mean RGB {patch.round()}"
-        if (i, j) == (6, 6):  # the goal cell: gymnasium-robotics' red target sphere on it
+        if maze == "ant" and (i, j) == (6, 6):  # gymnasium-robotics' red target sphere
             assert patch[0] > 150 and patch[1] < 80 and patch[2] < 80, where
         elif MEDIUM_MAZE[i][j]:
             assert patch[0] - patch[2] > 60 and patch[1] > 120, where  # orange
         else:
-            assert abs(patch[0] - patch[2]) < 30, where  # grey checker
+            assert patch[0] - patch[2] < 30, where  # the checker floor (or the agent on it)
     d.close()
 
 

@@ -27,7 +27,10 @@ from gym_options import FixedSampler, OptionExecution
 from sb3_initsets.skill_chaining import PRESETS, RobustDSC
 
 
-def baseline(steps: int, net: list[int], batch: int, horizon: int, seed: int) -> float:
+def baseline(
+    steps: int, net: list[int], batch: int, horizon: int, seed: int
+) -> tuple[float, float]:
+    """(steps per wall second, steps per CPU second) of plain TD3.learn with HER."""
     env = OptionExecution(
         gym.make("InitSet-PointMediumMaze-v0").unwrapped,
         sampler=FixedSampler(option=0, start_state=None),
@@ -45,12 +48,13 @@ def baseline(steps: int, net: list[int], batch: int, horizon: int, seed: int) ->
         seed=seed,
     )
     model.learn(horizon + 1)  # warm-up outside the clock: the first episode, no updates
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     model.learn(steps, reset_num_timesteps=False)
-    return steps / (time.perf_counter() - t)
+    return steps / (time.perf_counter() - t), steps / (time.process_time() - c)
 
 
-def dsc(steps: int, net: list[int], batch: int, horizon: int, seed: int) -> float:
+def dsc(steps: int, net: list[int], batch: int, horizon: int, seed: int) -> tuple[float, float]:
+    """(steps per wall second, steps per CPU second) of RobustDSC training episodes."""
     cfg = PRESETS["cpu"].replace(
         net_arch=tuple(net),
         batch_size=batch,
@@ -58,6 +62,7 @@ def dsc(steps: int, net: list[int], batch: int, horizon: int, seed: int) -> floa
         option_horizon=horizon,
         warmup_episodes=1,
         episode_steps=4 * horizon,
+        eval_every=10**6,  # evaluation episodes are not training steps: none in the clock
     )
     run = RobustDSC(
         gym.make("InitSet-PointMediumMaze-v0"),
@@ -66,11 +71,11 @@ def dsc(steps: int, net: list[int], batch: int, horizon: int, seed: int) -> floa
         seed=seed,
     )
     run.learn(1)  # the random warm-up episode, outside the clock
-    start, t = run.total_steps, time.perf_counter()
+    start, t, c = run.total_steps, time.perf_counter(), time.process_time()
     while run.total_steps - start < steps:
         run.learn(1)
     done = run.total_steps - start
-    return done / (time.perf_counter() - t)
+    return done / (time.perf_counter() - t), done / (time.process_time() - c)
 
 
 def main() -> None:
@@ -83,16 +88,25 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=1)
     a = p.parse_args()
     torch.set_num_threads(a.threads)
-    base, ours = [], []
+    res: dict[str, list[tuple[float, float]]] = {"base": [], "ours": []}
     for r in range(a.repeats):
-        base.append(baseline(a.steps, a.net, a.batch, a.horizon, r))
-        ours.append(dsc(a.steps, a.net, a.batch, a.horizon, r))
-        print(f"repeat {r}: TD3.learn+HER {base[-1]:.1f} steps/s, RobustDSC {ours[-1]:.1f} steps/s")
-    b, d = float(np.median(base)), float(np.median(ours))
-    print(
-        f"| net {a.net} batch {a.batch}, 1 update/step | TD3.learn+HER {b:.1f} | "
-        f"RobustDSC {d:.1f} | ratio {d / b:.2f}x |"
-    )
+        res["base"].append(baseline(a.steps, a.net, a.batch, a.horizon, r))
+        res["ours"].append(dsc(a.steps, a.net, a.batch, a.horizon, r))
+        (bw, bc), (ow, oc) = res["base"][-1], res["ours"][-1]
+        print(
+            f"repeat {r}: TD3.learn+HER {bw:.1f} steps/s wall ({bc:.1f} per CPU s), RobustDSC "
+            f"{ow:.1f} ({oc:.1f}); ratio wall {ow / bw:.3f}, CPU {oc / bc:.3f}",
+            flush=True,
+        )
+    for k, name in ((0, "wall"), (1, "CPU")):
+        b = float(np.median([x[k] for x in res["base"]]))
+        d = float(np.median([x[k] for x in res["ours"]]))
+        ratios = [o[k] / x[k] for o, x in zip(res["ours"], res["base"])]
+        print(
+            f"| {name} | net {a.net} batch {a.batch}, 1 update/step | TD3.learn+HER {b:.1f} | "
+            f"RobustDSC {d:.1f} | per-repeat ratio median {np.median(ratios):.3f}, range "
+            f"{min(ratios):.3f}-{max(ratios):.3f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -30,10 +30,17 @@ DOMAINS = {
     "four_rooms": ("InitSet-FourRooms-Symbolic-v0", 200_000, 200, {}),
     "montezuma": ("InitSet-MontezumaRevenge-v0", 3_000, 100, {}),
     "ant_maze": ("InitSet-AntMediumMaze-v0", 3_000, 10, {}),
+    "point_maze": ("InitSet-PointMediumMaze-v0", 10_000, 10, {}),
     "door": ("InitSet-Door-v0", 300, 10, {}),
 }
 BLOCKS = 5
-RENDER_KW = {"ant_maze": {"width": 480, "height": 480}, "door": {"width": 256, "height": 256}}
+#: domains the baseline commit does not have: no old-vs-new step rate
+NEW_DOMAINS = ("point_maze",)
+RENDER_KW = {
+    "ant_maze": {"width": 480, "height": 480},
+    "point_maze": {"width": 480, "height": 480},
+    "door": {"width": 256, "height": 256},
+}
 
 
 def _child(mode: str, domain: str) -> dict:
@@ -54,9 +61,9 @@ def _child(mode: str, domain: str) -> dict:
     out: dict = {"backend": os.environ.get("MUJOCO_GL")}
     n = steps if mode != "step+render" else frames
     # BLOCKS timed blocks; the best one is kept (a process's background load only slows it)
-    block, best, i = max(1, n // BLOCKS), 0.0, 0
+    block, best, best_cpu, i = max(1, n // BLOCKS), 0.0, 0.0, 0
     for _ in range(BLOCKS if mode == "plain" else 1):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         for _ in range(block if mode == "plain" else n):
             d.step(actions[i % len(actions)])
             if mode == "step+render":
@@ -64,15 +71,17 @@ def _child(mode: str, domain: str) -> dict:
             if i % 200 == 199:
                 d.reset(options={"start_state": int(rng.integers(len(d.start_states)))})
             i += 1
-        rate = (block if mode == "plain" else n) / (time.perf_counter() - t)
-        best = max(best, rate)
-    out["steps_per_s"] = best
+        k = block if mode == "plain" else n
+        best = max(best, k / (time.perf_counter() - t))
+        best_cpu = max(best_cpu, k / max(time.process_time() - c, 1e-9))
+    out["steps_per_s"], out["steps_per_cpu_s"] = best, best_cpu
     if mode == "render":
         d.render()  # the first frame creates the context's buffers
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         for _ in range(frames):
             d.render()
         out["ms_per_frame"] = 1000 * (time.perf_counter() - t) / frames
+        out["cpu_ms_per_frame"] = 1000 * (time.process_time() - c) / frames
     d.close()
     return out
 
@@ -119,32 +128,35 @@ def main() -> None:
         flush=True,
     )
     print(f"{'domain':12s} {'old steps/s':>12s} {'new steps/s':>12s} {'new/old':>8s}")
-    for dom in a.domains:
-        ratios, olds, news = [], [], []
+    med = lambda v: sorted(v)[len(v) // 2]  # noqa: E731
+    for dom in [d for d in a.domains if d not in NEW_DOMAINS]:
+        rows: dict[str, list[tuple[float, float]]] = {"old": [], "new": []}
         for _ in range(a.repeats):
-            o = _run(old, "plain", dom)["steps_per_s"]
-            n = _run(new, "plain", dom)["steps_per_s"]
-            olds.append(o)
-            news.append(n)
-            ratios.append(n / o)
-        med = lambda v: sorted(v)[len(v) // 2]  # noqa: E731
-        print(
-            f"{dom:12s} {med(olds):12.0f} {med(news):12.0f} {med(ratios):8.3f} "
-            f"(ratios {min(ratios):.3f}-{max(ratios):.3f})",
-            flush=True,
-        )
+            for name, tree in (("old", old), ("new", new)):
+                r = _run(tree, "plain", dom)
+                rows[name].append((r["steps_per_s"], r["steps_per_cpu_s"]))
+        for k, unit in ((0, "wall"), (1, "CPU")):
+            o, n = [x[k] for x in rows["old"]], [x[k] for x in rows["new"]]
+            ratios = [b / a for a, b in zip(o, n)]
+            print(
+                f"{dom:12s} {med(o):12.0f} {med(n):12.0f} {med(ratios):8.3f} "
+                f"(per {unit} s; ratios {min(ratios):.3f}-{max(ratios):.3f})",
+                flush=True,
+            )
     print("\nrendering (render_mode='rgb_array'; Ant 480x480 top view, Door 256x256 frontview)")
     print(
-        f"{'domain':12s} {'backend':8s} {'ms/frame':>9s} {'steps/s no render':>18s} {'step+render/s':>14s}"
+        f"{'domain':12s} {'backend':8s} {'ms/frame':>9s} {'CPU ms':>7s} "
+        f"{'steps/s no render':>18s} {'step+render/s':>14s}"
     )
     for dom in a.domains:
-        backends = ["egl", "osmesa"] if dom in ("ant_maze", "door") else [None]
+        backends = ["egl", "osmesa"] if dom in ("ant_maze", "point_maze", "door") else [None]
         for gl in backends:
             r = _run(new, "render", dom, gl)
             s = _run(new, "step+render", dom, gl)
             name = gl or "-"
             print(
-                f"{dom:12s} {name:8s} {r['ms_per_frame']:9.1f} {r['steps_per_s']:18.0f} "
+                f"{dom:12s} {name:8s} {r['ms_per_frame']:9.1f} {r['cpu_ms_per_frame']:7.1f} "
+                f"{r['steps_per_s']:18.0f} "
                 f"{s['steps_per_s']:14.1f}",
                 flush=True,
             )

@@ -34,12 +34,14 @@ import json, sys, time, tempfile
 import numpy as np
 from sb3_initsets.experiments import accuracy as A
 env, episodes, kw = sys.argv[1], int(sys.argv[2]), json.loads(sys.argv[3])
-stamps, ck = [], []
+stamps, cpu_stamps, ck, ck_cpu = [], [], [], []
 write_metrics, checkpoint = A._write_metrics, A._checkpoint
 def timed_metrics(*a, **k):
-    stamps.append(time.perf_counter()); return write_metrics(*a, **k)
+    stamps.append(time.perf_counter()); cpu_stamps.append(time.process_time())
+    return write_metrics(*a, **k)
 def timed_checkpoint(*a, **k):
-    t = time.perf_counter(); r = checkpoint(*a, **k); ck.append(time.perf_counter() - t); return r
+    t, c = time.perf_counter(), time.process_time(); r = checkpoint(*a, **k)
+    ck.append(time.perf_counter() - t); ck_cpu.append(time.process_time() - c); return r
 A._write_metrics, A._checkpoint = timed_metrics, timed_checkpoint
 resume_fn = "_resume" if hasattr(A, "_resume") else "_maybe_resume"
 resume_t = []
@@ -65,11 +67,13 @@ if "--resume" in sys.argv:
     A.run_accuracy(make_cfg(episodes + 1), out, progress=False)
     resume = resume_t[0] if resume_t else None
 per_episode = float(np.median(np.diff(stamps[:episodes]))) if episodes > 1 else None
+per_episode_cpu = float(np.median(np.diff(cpu_stamps[:episodes]))) if episodes > 1 else None
 import hashlib
 sha = hashlib.sha256(open(os.path.join(out, "metrics.csv"), "rb").read()).hexdigest()[:12]
 import shutil
 shutil.rmtree(out, ignore_errors=True)  # image checkpoints are large
-print(json.dumps({"metrics_sha": sha, "total_s": total, "per_episode_s": per_episode, "checkpoint_s": float(np.median(ck)),
+print(json.dumps({"metrics_sha": sha, "total_s": total, "per_episode_s": per_episode, "per_episode_cpu_s": per_episode_cpu,
+                  "checkpoint_s": float(np.median(ck)), "checkpoint_cpu_s": float(np.median(ck_cpu)),
                   "checkpoint_bytes": size, "resume_s": resume}))
 """
 
@@ -182,6 +186,7 @@ def episodes(trees: dict[str, Path], reps: int, n_episodes: int) -> None:
     """Per-episode time, the two trees alternating; one ratio per (before, after) pair."""
     kw = SYMBOLIC_KW
     per: dict[str, list[float]] = {"before": [], "after": []}
+    cpu: dict[str, list[float]] = {"before": [], "after": []}
     ck: dict[str, list[float]] = {"before": [], "after": []}
     size: dict[str, int] = {}
     digests: set[str] = set()
@@ -189,15 +194,18 @@ def episodes(trees: dict[str, Path], reps: int, n_episodes: int) -> None:
         for name, tree in trees.items():
             res = worker(tree, "InitSet-FourRooms-Symbolic-v0", n_episodes, kw, False)
             per[name].append(res["per_episode_s"])
+            cpu[name].append(res["per_episode_cpu_s"])
             ck[name].append(res["checkpoint_s"])
             size[name] = res["checkpoint_bytes"]
             digests.add(res["metrics_sha"])
             print(
-                f"  {name}: per-episode {res['per_episode_s']:.3f} s, checkpoint write "
+                f"  {name}: per-episode {res['per_episode_s']:.3f} s wall, "
+                f"{res['per_episode_cpu_s']:.3f} s CPU; checkpoint write "
                 f"{res['checkpoint_s']:.3f} s, {res['checkpoint_bytes'] / 1e6:.1f} MB",
                 flush=True,
             )
     ratios = [a / b for a, b in zip(per["after"], per["before"])]
+    cpu_ratios = [a / b for a, b in zip(cpu["after"], cpu["before"])]
     ck_ratios = [a / b for a, b in zip(ck["after"], ck["before"])]
     print(
         f"  symbolic checkpoint (median of the runs' per-episode writes) "
@@ -210,7 +218,9 @@ def episodes(trees: dict[str, Path], reps: int, n_episodes: int) -> None:
     print(
         f"FourRooms symbolic accuracy run ({kw}, {n_episodes} episodes, {reps} pairs): "
         f"per-episode {statistics.median(per['before']):.3f} s -> "
-        f"{statistics.median(per['after']):.3f} s; after/before {_spread(ratios)}; "
+        f"{statistics.median(per['after']):.3f} s wall, after/before {_spread(ratios)}; CPU "
+        f"{statistics.median(cpu['before']):.3f} s -> {statistics.median(cpu['after']):.3f} s, "
+        f"after/before {_spread(cpu_ratios)}; "
         f"metrics.csv {same} in both trees",
         flush=True,
     )

@@ -30,7 +30,11 @@ from sb3_initsets.skill_chaining import PRESETS, RobustDSC
 def baseline(
     steps: int, net: list[int], batch: int, horizon: int, seed: int
 ) -> tuple[float, float]:
-    """(steps per wall second, steps per CPU second) of plain TD3.learn with HER."""
+    """(steps per wall second, steps per CPU second) of plain TD3.learn with HER.
+
+    The replay has the DSC preset's size: SB3's ``HerReplayBuffer.sample`` scans the whole
+    buffer for valid episodes on every call, so TD3's default 1e6 would slow the baseline.
+    """
     env = OptionExecution(
         gym.make("InitSet-PointMediumMaze-v0").unwrapped,
         sampler=FixedSampler(option=0, start_state=None),
@@ -43,6 +47,7 @@ def baseline(
         replay_buffer_class=HerReplayBuffer,
         replay_buffer_kwargs={"n_sampled_goal": 1, "goal_selection_strategy": "final"},
         learning_starts=horizon + 1,
+        buffer_size=PRESETS["cpu"].buffer_size,
         batch_size=batch,
         policy_kwargs={"net_arch": net},
         seed=seed,

@@ -142,6 +142,8 @@ def ivf_save_load(n: int = 100_000) -> dict[str, float]:
 #: the per-episode run: the ``cpu`` preset (symbolic FourRooms, every 4th start state, DQN
 #: 256x256 trained online), checkpoint every episode; exists in both trees
 SYMBOLIC_KW = {"preset": "cpu", "method": "weighted", "checkpoint_every": 1}
+#: ``--stride``: every k-th start state (the preset's 4 by default); a larger stride makes an
+#: episode cheaper and the checkpoint's share of it larger (a conservative overhead test)
 #: one-episode runs sized like the CLI's image presets (replays as ``initsets accuracy`` builds
 #: them), horizon 10 so that a rollout is cheap; the checkpoint is what is measured
 DOMAINS = {
@@ -154,11 +156,14 @@ DOMAINS = {
         "ivf_learning_starts": 10**9,
         "policy_kwargs": {"buffer_size": 100_000, "learning_starts": 10**9},
     },
+    # no gradient steps either (on this CPU one Montezuma episode's updates take many minutes);
+    # the replays hold the same transitions, so the checkpoint is the one-episode checkpoint
     "InitSet-MontezumaRevenge-v0": {
         "method": "weighted",
         "env_kwargs": {"horizon": 10},
         "n_envs": 64,
-        "policy_kwargs": {"buffer_size": 30_000},
+        "ivf_learning_starts": 10**9,
+        "policy_kwargs": {"buffer_size": 30_000, "learning_starts": 10**9},
         "learner_kwargs": {
             "ivf_kwargs": {"buffer_size": 30_000},
             "classifier_kwargs": {"max_examples": 5_000},
@@ -182,9 +187,9 @@ def _spread(ratios: list[float]) -> str:
     return f"median {statistics.median(ratios):.3f}x, range {min(ratios):.3f}-{max(ratios):.3f}"
 
 
-def episodes(trees: dict[str, Path], reps: int, n_episodes: int) -> None:
+def episodes(trees: dict[str, Path], reps: int, n_episodes: int, stride: int | None) -> None:
     """Per-episode time, the two trees alternating; one ratio per (before, after) pair."""
-    kw = SYMBOLIC_KW
+    kw = {**SYMBOLIC_KW, **({"start_state_stride": stride} if stride else {})}
     per: dict[str, list[float]] = {"before": [], "after": []}
     cpu: dict[str, list[float]] = {"before": [], "after": []}
     ck: dict[str, list[float]] = {"before": [], "after": []}
@@ -226,14 +231,29 @@ def episodes(trees: dict[str, Path], reps: int, n_episodes: int) -> None:
     )
 
 
-def checkpoints(trees: dict[str, Path], reps: int, montezuma: bool) -> None:
+def checkpoints(
+    trees: dict[str, Path], reps: int, montezuma: bool, stride: int | None, only_after: bool
+) -> None:
     """Checkpoint write / resume time and size per domain; the trees alternate ``reps`` times."""
-    for env in [d for d in DOMAINS if montezuma or "Montezuma" not in d]:
+    envs = [d for d in DOMAINS if montezuma or "Montezuma" not in d]
+    for env in sorted(envs, key=lambda d: "Montezuma" not in d):  # the slowest first
         n = 1 if "Montezuma" in env else reps
+        kw = dict(DOMAINS[env])
+        if stride and env == "InitSet-FourRooms-Symbolic-v0":
+            kw["start_state_stride"] = stride
+        names = ["after"] if only_after and "Montezuma" in env else list(trees)
         rows: dict[str, list[dict]] = {"before": [], "after": []}
         for _ in range(n):
-            for name, tree in trees.items():
-                rows[name].append(worker(tree, env, 1, DOMAINS[env], resume=True))
+            for name in names:
+                rows[name].append(worker(trees[name], env, 1, kw, resume="Montezuma" not in env))
+        if not rows["before"]:
+            a = rows["after"][0]
+            print(
+                f"{env} (this tree only): checkpoint write {a['checkpoint_s']:.3f} s wall, "
+                f"{a['checkpoint_cpu_s']:.3f} s CPU, size {a['checkpoint_bytes'] / 1e6:.1f} MB",
+                flush=True,
+            )
+            continue
         b, a = rows["before"], rows["after"]
         med = lambda rs, k: statistics.median(r[k] for r in rs)  # noqa: E731
         w = [x["checkpoint_s"] / y["checkpoint_s"] for x, y in zip(a, b)]
@@ -262,6 +282,12 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=4)
     p.add_argument("--montezuma", action="store_true", help="also Montezuma (slow envs)")
     p.add_argument(
+        "--montezuma-after-only",
+        action="store_true",
+        help="Montezuma in this tree only (the previous release wrote GBs of pickle)",
+    )
+    p.add_argument("--stride", type=int, default=None, help="start-state stride, symbolic runs")
+    p.add_argument(
         "--parts",
         nargs="+",
         choices=["ivf", "episodes", "checkpoints"],
@@ -274,9 +300,11 @@ def main() -> None:
     if "ivf" in args.parts:
         ivf_report()
     if "episodes" in args.parts:
-        episodes(trees, args.reps, args.episodes)
+        episodes(trees, args.reps, args.episodes, args.stride)
     if "checkpoints" in args.parts:
-        checkpoints(trees, args.checkpoint_reps, args.montezuma)
+        checkpoints(
+            trees, args.checkpoint_reps, args.montezuma, args.stride, args.montezuma_after_only
+        )
 
 
 if __name__ == "__main__":

@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 REQUIRED = ("render_view", "top_view_pixels", "snapshot_at", "cell_centres")
 COLOURS = ((230, 25, 75), (60, 180, 75), (0, 130, 200), (245, 130, 48), (145, 30, 180))
 #: default option goals: open-cell centres (paper frame) along the maze's corridors.
-GOALS = ((8.0, 0.0), (12.0, 8.0), (4.0, 16.0), (20.0, 20.0))
+GOALS = ((4.0, 4.0), (12.0, 8.0), (0.0, 16.0), (20.0, 20.0))
 LATTICE = 0.25  # metres between the points the classifier is evaluated on
 
 
@@ -86,6 +86,11 @@ def outcomes(
         raise ValueError(
             f"policy 'straight' drives the point mass only, not {type(d).__name__}: "
             "use --policy random"
+        )
+    if not _open(d, goal):  # starts would be drawn around a wall forever
+        raise ValueError(
+            f"goal {tuple(float(v) for v in goal)} is not in an open cell; "
+            f"choose one of env.unwrapped.cell_centres, e.g. {tuple(d.cell_centres[0])}"
         )
     starts, success = [], []
     while len(starts) < samples:

@@ -46,6 +46,9 @@ def test_maze_initiation_sets(tmp_path) -> None:
         assert s["samples"] == 16 and s["success"].any() and s["area_m2"] > 0
     with pytest.raises(TypeError, match="is not a maze domain this script can draw"):
         mod.maze_domain("InitSet-FourRooms-Symbolic-v0", 32)
+    # a goal inside a wall cell is refused (starts around it would be drawn forever)
+    with pytest.raises(ValueError, match=r"goal \(8.0, 0.0\) is not in an open cell"):
+        mod.render_initiation_sets(goals=[(8.0, 0.0)], samples=1, horizon=1, fits=1, size=32)
 
 
 def test_point_maze_straight_line_option_and_a_dsc_map(tmp_path) -> None:

@@ -115,6 +115,8 @@ def main() -> None:
     p.add_argument("--baseline", default="a8809fb", help="a commit from before rendering")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--domains", nargs="+", default=list(DOMAINS), choices=list(DOMAINS))
+    p.add_argument("--skip-plain", action="store_true", help="only the rendering costs")
+    p.add_argument("--backends", nargs="+", default=["egl", "osmesa"], choices=["egl", "osmesa"])
     a = p.parse_args()
     old = tempfile.mkdtemp(prefix="bench-baseline-")
     archive = subprocess.run(
@@ -129,7 +131,7 @@ def main() -> None:
     )
     print(f"{'domain':12s} {'old steps/s':>12s} {'new steps/s':>12s} {'new/old':>8s}")
     med = lambda v: sorted(v)[len(v) // 2]  # noqa: E731
-    for dom in [d for d in a.domains if d not in NEW_DOMAINS]:
+    for dom in [d for d in a.domains if d not in NEW_DOMAINS and not a.skip_plain]:
         rows: dict[str, list[tuple[float, float]]] = {"old": [], "new": []}
         for _ in range(a.repeats):
             for name, tree in (("old", old), ("new", new)):
@@ -149,7 +151,7 @@ def main() -> None:
         f"{'steps/s no render':>18s} {'step+render/s':>14s}"
     )
     for dom in a.domains:
-        backends = ["egl", "osmesa"] if dom in ("ant_maze", "point_maze", "door") else [None]
+        backends = a.backends if dom in ("ant_maze", "point_maze", "door") else [None]
         for gl in backends:
             r = _run(new, "render", dom, gl)
             s = _run(new, "step+render", dom, gl)

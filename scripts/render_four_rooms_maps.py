@@ -48,7 +48,6 @@ def draw_maps(cfg: dict, X: np.ndarray, Y: np.ndarray, *, episode: int = -1) -> 
     import gymnasium as gym
 
     import gym_options  # noqa: F401
-
     from sb3_initsets.experiments.accuracy import scored_pairs
 
     env = gym.make(cfg["env_id"], **cfg.get("env_kwargs", {}))

@@ -10,8 +10,8 @@ Measures, interleaving the two trees (each in its own subprocess, ``PYTHONPATH``
   process: the baseline's way is ``torch.save(state_dict)`` + ``torch.load(weights_only=False)``,
   which is what the previous release did).
 
-    python benchmarks/bench_runs.py                      # baseline: the commit before rundir
-    python benchmarks/bench_runs.py --baseline a8809fb --reps 2 --montezuma
+    python benchmarks/bench_runs.py                 # baseline f26137e: main before runs merged
+    python benchmarks/bench_runs.py --reps 5 --parts episodes checkpoints --montezuma
 """
 
 from __future__ import annotations
@@ -34,12 +34,14 @@ import json, sys, time, tempfile
 import numpy as np
 from sb3_initsets.experiments import accuracy as A
 env, episodes, kw = sys.argv[1], int(sys.argv[2]), json.loads(sys.argv[3])
-stamps, ck = [], []
+stamps, cpu_stamps, ck, ck_cpu = [], [], [], []
 write_metrics, checkpoint = A._write_metrics, A._checkpoint
 def timed_metrics(*a, **k):
-    stamps.append(time.perf_counter()); return write_metrics(*a, **k)
+    stamps.append(time.perf_counter()); cpu_stamps.append(time.process_time())
+    return write_metrics(*a, **k)
 def timed_checkpoint(*a, **k):
-    t = time.perf_counter(); r = checkpoint(*a, **k); ck.append(time.perf_counter() - t); return r
+    t, c = time.perf_counter(), time.process_time(); r = checkpoint(*a, **k)
+    ck.append(time.perf_counter() - t); ck_cpu.append(time.process_time() - c); return r
 A._write_metrics, A._checkpoint = timed_metrics, timed_checkpoint
 resume_fn = "_resume" if hasattr(A, "_resume") else "_maybe_resume"
 resume_t = []
@@ -48,7 +50,13 @@ def timed_resume(*a, **k):
     t = time.perf_counter(); r = real_resume(*a, **k); resume_t.append(time.perf_counter() - t); return r
 setattr(A, resume_fn, timed_resume)
 out = tempfile.mkdtemp(prefix="bench_runs_")
-cfg = A.AccuracyConfig(env_id=env, episodes=episodes, **kw)
+def make_cfg(n):
+    k = dict(kw)
+    preset = k.pop("preset", None)
+    if preset:
+        return A.AccuracyConfig.from_preset(preset, env_id=env, episodes=n, **k)
+    return A.AccuracyConfig(env_id=env, episodes=n, **k)
+cfg = make_cfg(episodes)
 t0 = time.perf_counter()
 A.run_accuracy(cfg, out, progress=False)
 total = time.perf_counter() - t0
@@ -56,10 +64,16 @@ import os
 size = sum(os.path.getsize(os.path.join(d, f)) for d, _, fs in os.walk(os.path.join(out, "checkpoint")) for f in fs)
 resume = None
 if "--resume" in sys.argv:
-    A.run_accuracy(A.AccuracyConfig(env_id=env, episodes=episodes + 1, **kw), out, progress=False)
+    A.run_accuracy(make_cfg(episodes + 1), out, progress=False)
     resume = resume_t[0] if resume_t else None
-per_episode = float(np.median(np.diff(stamps[: episodes]))) if episodes > 1 else None
-print(json.dumps({"total_s": total, "per_episode_s": per_episode, "checkpoint_s": ck[0],
+per_episode = float(np.median(np.diff(stamps[:episodes]))) if episodes > 1 else None
+per_episode_cpu = float(np.median(np.diff(cpu_stamps[:episodes]))) if episodes > 1 else None
+import hashlib
+sha = hashlib.sha256(open(os.path.join(out, "metrics.csv"), "rb").read()).hexdigest()[:12]
+import shutil
+shutil.rmtree(out, ignore_errors=True)  # image checkpoints are large
+print(json.dumps({"metrics_sha": sha, "total_s": total, "per_episode_s": per_episode, "per_episode_cpu_s": per_episode_cpu,
+                  "checkpoint_s": float(np.median(ck)), "checkpoint_cpu_s": float(np.median(ck_cpu)),
                   "checkpoint_bytes": size, "resume_s": resume}))
 """
 
@@ -125,22 +139,30 @@ def ivf_save_load(n: int = 100_000) -> dict[str, float]:
     return out
 
 
-SYMBOLIC_KW = {"policy_updates": 200, "ivf_updates": 100, "method": "weighted"}
+#: the per-episode run: the ``cpu`` preset (symbolic FourRooms, every 4th start state, DQN
+#: 256x256 trained online), checkpoint every episode; exists in both trees
+SYMBOLIC_KW = {"preset": "cpu", "method": "weighted", "checkpoint_every": 1}
+#: ``--stride``: every k-th start state (the preset's 4 by default); a larger stride makes an
+#: episode cheaper and the checkpoint's share of it larger (a conservative overhead test)
+#: one-episode runs sized like the CLI's image presets (replays as ``initsets accuracy`` builds
+#: them), horizon 10 so that a rollout is cheap; the checkpoint is what is measured
 DOMAINS = {
-    "InitSet-FourRooms-Symbolic-v0": {"method": "weighted"},
+    "InitSet-FourRooms-Symbolic-v0": {"preset": "cpu", "method": "weighted"},
+    # no gradient steps (learning_starts out of reach): only the checkpoint is of interest
     "InitSet-FourRooms-v0": {
         "method": "weighted",
         "env_kwargs": {"horizon": 10},
-        "policy_updates": 20,
-        "ivf_updates": 20,
+        "start_state_stride": 4,
+        "ivf_learning_starts": 10**9,
         "policy_kwargs": {"buffer_size": 100_000, "learning_starts": 10**9},
     },
+    # no gradient steps either (on this CPU one Montezuma episode's updates take many minutes);
+    # the replays hold the same transitions, so the checkpoint is the one-episode checkpoint
     "InitSet-MontezumaRevenge-v0": {
         "method": "weighted",
         "env_kwargs": {"horizon": 10},
         "n_envs": 64,
-        "policy_updates": 20,
-        "ivf_updates": 20,
+        "ivf_learning_starts": 10**9,
         "policy_kwargs": {"buffer_size": 30_000, "learning_starts": 10**9},
         "learner_kwargs": {
             "ivf_kwargs": {"buffer_size": 30_000},
@@ -161,45 +183,110 @@ def ivf_report() -> None:
     )
 
 
-def episodes(trees: dict[str, Path], reps: int, n_episodes: int, n_envs: int) -> None:
-    kw = {**SYMBOLIC_KW, "n_envs": n_envs}
+def _spread(ratios: list[float]) -> str:
+    return f"median {statistics.median(ratios):.3f}x, range {min(ratios):.3f}-{max(ratios):.3f}"
+
+
+def episodes(trees: dict[str, Path], reps: int, n_episodes: int, stride: int | None) -> None:
+    """Per-episode time, the two trees alternating; one ratio per (before, after) pair."""
+    kw = {**SYMBOLIC_KW, **({"start_state_stride": stride} if stride else {})}
     per: dict[str, list[float]] = {"before": [], "after": []}
+    cpu: dict[str, list[float]] = {"before": [], "after": []}
+    ck: dict[str, list[float]] = {"before": [], "after": []}
+    size: dict[str, int] = {}
+    digests: set[str] = set()
     for _ in range(reps):
         for name, tree in trees.items():
             res = worker(tree, "InitSet-FourRooms-Symbolic-v0", n_episodes, kw, False)
             per[name].append(res["per_episode_s"])
-            print(f"  {name}: per-episode {res['per_episode_s']:.2f} s", flush=True)
-    b, a = statistics.median(per["before"]), statistics.median(per["after"])
+            cpu[name].append(res["per_episode_cpu_s"])
+            ck[name].append(res["checkpoint_s"])
+            size[name] = res["checkpoint_bytes"]
+            digests.add(res["metrics_sha"])
+            print(
+                f"  {name}: per-episode {res['per_episode_s']:.3f} s wall, "
+                f"{res['per_episode_cpu_s']:.3f} s CPU; checkpoint write "
+                f"{res['checkpoint_s']:.3f} s, {res['checkpoint_bytes'] / 1e6:.1f} MB",
+                flush=True,
+            )
+    ratios = [a / b for a, b in zip(per["after"], per["before"])]
+    cpu_ratios = [a / b for a, b in zip(cpu["after"], cpu["before"])]
+    ck_ratios = [a / b for a, b in zip(ck["after"], ck["before"])]
     print(
-        f"FourRooms symbolic accuracy run ({kw}, checkpoint every episode): "
-        f"per-episode {b:.2f} s -> {a:.2f} s ({a / b:.3f}x)",
+        f"  symbolic checkpoint (median of the runs' per-episode writes) "
+        f"{statistics.median(ck['before']):.3f} s -> {statistics.median(ck['after']):.3f} s, "
+        f"after/before {_spread(ck_ratios)}; size {size['before'] / 1e6:.1f} MB -> "
+        f"{size['after'] / 1e6:.1f} MB",
+        flush=True,
+    )
+    same = "identical" if len(digests) == 1 else "DIFFERENT"
+    print(
+        f"FourRooms symbolic accuracy run ({kw}, {n_episodes} episodes, {reps} pairs): "
+        f"per-episode {statistics.median(per['before']):.3f} s -> "
+        f"{statistics.median(per['after']):.3f} s wall, after/before {_spread(ratios)}; CPU "
+        f"{statistics.median(cpu['before']):.3f} s -> {statistics.median(cpu['after']):.3f} s, "
+        f"after/before {_spread(cpu_ratios)}; "
+        f"metrics.csv {same} in both trees",
         flush=True,
     )
 
 
-def checkpoints(trees: dict[str, Path], montezuma: bool) -> None:
-    for env in [d for d in DOMAINS if montezuma or "Montezuma" not in d]:
-        row = {
-            name: worker(tree, env, 1, DOMAINS[env], resume=True) for name, tree in trees.items()
-        }
-        b, a = row["before"], row["after"]
+def checkpoints(
+    trees: dict[str, Path], reps: int, montezuma: bool, stride: int | None, only_after: bool
+) -> None:
+    """Checkpoint write / resume time and size per domain; the trees alternate ``reps`` times."""
+    envs = [d for d in DOMAINS if montezuma or "Montezuma" not in d]
+    for env in sorted(envs, key=lambda d: "Montezuma" not in d):  # the slowest first
+        n = 1 if "Montezuma" in env else reps
+        kw = dict(DOMAINS[env])
+        if stride and env == "InitSet-FourRooms-Symbolic-v0":
+            kw["start_state_stride"] = stride
+        names = ["after"] if only_after and "Montezuma" in env else list(trees)
+        rows: dict[str, list[dict]] = {"before": [], "after": []}
+        for _ in range(n):
+            for name in names:
+                rows[name].append(worker(trees[name], env, 1, kw, resume="Montezuma" not in env))
+        if not rows["before"]:
+            a = rows["after"][0]
+            print(
+                f"{env} (this tree only): checkpoint write {a['checkpoint_s']:.3f} s wall, "
+                f"{a['checkpoint_cpu_s']:.3f} s CPU, size {a['checkpoint_bytes'] / 1e6:.1f} MB",
+                flush=True,
+            )
+            continue
+        b, a = rows["before"], rows["after"]
+        med = lambda rs, k: statistics.median(r[k] for r in rs)  # noqa: E731
+        w = [x["checkpoint_s"] / y["checkpoint_s"] for x, y in zip(a, b)]
+        r = [x["resume_s"] / y["resume_s"] for x, y in zip(a, b)]
         print(
-            f"{env}: checkpoint write {b['checkpoint_s']:.2f} s -> {a['checkpoint_s']:.2f} s "
-            f"({a['checkpoint_s'] / b['checkpoint_s']:.2f}x), size "
-            f"{b['checkpoint_bytes'] / 1e6:.1f} MB -> {a['checkpoint_bytes'] / 1e6:.1f} MB, "
-            f"resume {b['resume_s']:.2f} s -> {a['resume_s']:.2f} s "
-            f"({a['resume_s'] / b['resume_s']:.2f}x)",
+            f"{env} ({n} pairs): checkpoint write {med(b, 'checkpoint_s'):.3f} s -> "
+            f"{med(a, 'checkpoint_s'):.3f} s ({_spread(w)}), size "
+            f"{b[0]['checkpoint_bytes'] / 1e6:.1f} MB -> {a[0]['checkpoint_bytes'] / 1e6:.1f} MB, "
+            f"resume (read + load) {med(b, 'resume_s'):.3f} s -> {med(a, 'resume_s'):.3f} s "
+            f"({_spread(r)})",
             flush=True,
         )
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--baseline", default="314df00~1", help="git ref of the 'before' tree")
+    p.add_argument(
+        "--baseline",
+        default="f26137e",
+        help="git ref of the 'before' tree (main before runs merged)",
+    )
     p.add_argument("--reps", type=int, default=2, help="interleaved runs per tree")
+    p.add_argument(
+        "--checkpoint-reps", type=int, default=1, help="the same for --parts checkpoints"
+    )
     p.add_argument("--episodes", type=int, default=4)
-    p.add_argument("--n-envs", type=int, default=256, help="lockstep rollouts of the episode run")
     p.add_argument("--montezuma", action="store_true", help="also Montezuma (slow envs)")
+    p.add_argument(
+        "--montezuma-after-only",
+        action="store_true",
+        help="Montezuma in this tree only (the previous release wrote GBs of pickle)",
+    )
+    p.add_argument("--stride", type=int, default=None, help="start-state stride, symbolic runs")
     p.add_argument(
         "--parts",
         nargs="+",
@@ -213,9 +300,11 @@ def main() -> None:
     if "ivf" in args.parts:
         ivf_report()
     if "episodes" in args.parts:
-        episodes(trees, args.reps, args.episodes, args.n_envs)
+        episodes(trees, args.reps, args.episodes, args.stride)
     if "checkpoints" in args.parts:
-        checkpoints(trees, args.montezuma)
+        checkpoints(
+            trees, args.checkpoint_reps, args.montezuma, args.stride, args.montezuma_after_only
+        )
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 JOBS ?= 2
 
-.PHONY: venv run test test-slow lint format bench
+.PHONY: venv run test test-slow lint format bench docs
 
 venv:
 	@bash scripts/bootstrap.sh
@@ -28,3 +28,6 @@ format: venv
 
 bench: venv
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+
+docs: venv  # the docs site, built strictly into site/ (open site/index.html)
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict

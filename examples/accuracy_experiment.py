@@ -1,6 +1,8 @@
 """Algorithm 1 from Python: compare initiation learners on FourRooms and plot the result.
 
-python examples/accuracy_experiment.py --episodes 10
+    python examples/accuracy_experiment.py --episodes 10
+
+Expected output: EXPECTED_OUTPUT_PLACEHOLDER
 """
 
 from __future__ import annotations
@@ -8,6 +10,8 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import torch
 
 from sb3_initsets.experiments.accuracy import AccuracyConfig, run_accuracy
 from sb3_initsets.experiments.plots import compare_runs
@@ -24,9 +28,12 @@ class Config:
     """Where each run and the comparison plots go."""
     overrides: dict = field(default_factory=dict)
     """Extra AccuracyConfig fields (e.g. a shorter horizon through env_kwargs)."""
+    threads: int = 1
+    """torch threads (small networks run fastest on one)."""
 
 
 def main(cfg: Config) -> str:
+    torch.set_num_threads(cfg.threads)
     dirs = []
     for method in cfg.methods:
         d = Path(cfg.out) / method
@@ -44,5 +51,6 @@ if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--episodes", type=int, default=Config.episodes)
     p.add_argument("--out", default=Config.out)
+    p.add_argument("--threads", type=int, default=Config.threads)
     a = p.parse_args()
-    main(Config(episodes=a.episodes, out=a.out))
+    main(Config(episodes=a.episodes, out=a.out, threads=a.threads))

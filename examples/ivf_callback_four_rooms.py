@@ -1,16 +1,23 @@
-"""Learn an initiation value function and weighted initiation classifiers next to SB3 DQN.
+"""The IVF learned next to SB3 DQN on FourRooms, checked against Monte Carlo success.
 
-Trains a goal-conditioned DQN on the FourRooms option-execution view with HER, while
-IVFCallback learns V(s, g) (the probability that an option succeeds from s) and
-InitiationClassifierCallback fits one Equation-1 weighted classifier per option. Then prints, per
-option, the fraction of start states the learned initiation sets admit.
+Trains a goal-conditioned DQN (with HER) on the FourRooms option-execution view while
+``IVFCallback()`` (its defaults, no arguments) learns V(s, g): the probability that the option
+policy reaches the option's room centre g from s within the horizon. Then rolls the greedy
+policy out from every start state for every option (260 x 4 rollouts) and prints, per option,
+the measured success rate, the IVF's mean value and the mean absolute error between the two.
 
-    python examples/ivf_callback_four_rooms.py --steps 20000
+    python examples/ivf_callback_four_rooms.py            # 20,000 steps
+    python examples/ivf_callback_four_rooms.py --steps 600 --threads 2
+
+Expected output (seed 0, 2 shared CPU cores):
+
+    EXPECTED_OUTPUT_PLACEHOLDER
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -19,54 +26,59 @@ import torch
 from stable_baselines3 import DQN, HerReplayBuffer
 
 import gym_options  # noqa: F401  (registers InitSet-*)
-from sb3_initsets import InitiationClassifierCallback, IVFCallback
+from sb3_initsets import IVFCallback
+from sb3_initsets.evaluation import start_state_success, start_state_values, value_error
 
 
 @dataclass
 class Config:
     steps: int = 20_000
     """Environment steps of DQN training (one episode = one option rollout)."""
+    horizon: int = 25
+    """Option horizon H: a rollout that has not reached the room centre after H steps fails."""
     seed: int = 0
-    """Seed of the model, the env and the learners."""
+    """Seed of the model and the env."""
     learning_starts: int = 500
-    """Steps before DQN and the IVF start updating."""
+    """Steps before DQN starts updating."""
+    threads: int = 1
+    """torch threads (small networks run fastest on one)."""
 
 
 def main(cfg: Config) -> dict[str, float]:
-    torch.set_num_threads(1)
-    env = gym.make("InitSet-FourRooms-Symbolic-v0")
+    torch.set_num_threads(cfg.threads)
+    t0 = time.perf_counter()
+    env = gym.make("InitSet-FourRooms-Symbolic-v0", horizon=cfg.horizon)
     model = DQN(
         "MultiInputPolicy",
         env,
         replay_buffer_class=HerReplayBuffer,
+        learning_rate=1e-3,
         learning_starts=cfg.learning_starts,
-        exploration_fraction=0.5,
+        target_update_interval=500,
+        exploration_fraction=0.3,
+        exploration_final_eps=0.05,
         seed=cfg.seed,
     )
     ivf = IVFCallback()
-    classifiers = InitiationClassifierCallback(weighted=True, ivf=ivf)
-    model.learn(cfg.steps, callback=[ivf, classifiers])
+    model.learn(cfg.steps, callback=ivf)
 
-    domain = env.unwrapped
-    admitted = {}
-    for o, option in enumerate(domain.options):
-        states, goals = [], []
-        for i in range(len(domain.start_states)):
-            obs, _ = env.reset(options={"option": o, "start_state": i})
-            states.append(obs)
-        batch = {k: np.stack([s[k] for s in states]) for k in ("observation", "achieved_goal")}
-        goals = np.stack([s["desired_goal"] for s in states])
-        v = ivf.ivf.value(batch, goals)
-        admitted[option.name] = float((v > 0.5).mean())
-        print(
-            f"{option.name:14s} IVF admits {admitted[option.name]:.2f} of S0 (mean V {v.mean():.3f})"
-        )
-    return admitted
+    success = start_state_success(model, env)  # [option, start state], 0/1 here (deterministic)
+    values = start_state_values(ivf.ivf, env)  # V(s0, g_o) under the same greedy policy
+    names = env.unwrapped.option_names
+    print(f"{'option':14s}{'MC success':>12s}{'mean V':>9s}{'MAE':>8s}")
+    for o, name in enumerate(names):
+        err = value_error(values[o], success[o])
+        print(f"{name:14s}{success[o].mean():>12.3f}{values[o].mean():>9.3f}{err:>8.3f}")
+    mae = value_error(values, success)
+    print(f"MAE over {success.size} (option, start state) pairs: {mae:.3f}")
+    print(f"{cfg.steps} steps, {ivf.ivf.n_updates} IVF updates, {time.perf_counter() - t0:.0f} s")
+    return {"mae": mae, "success": float(success.mean()), "value": float(np.mean(values))}
 
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=Config.steps)
     p.add_argument("--seed", type=int, default=Config.seed)
+    p.add_argument("--threads", type=int, default=Config.threads)
     a = p.parse_args()
-    main(Config(steps=a.steps, seed=a.seed))
+    main(Config(steps=a.steps, seed=a.seed, threads=a.threads))

@@ -5,6 +5,21 @@ snapshot backend for its two-number state, and start states along the valley; th
 option-execution view with a random policy from each start state, and the options-MDP view.
 
     python examples/options_for_your_env.py
+
+Expected output (seed 0; under a second of CPU on one core, no torch involved):
+
+    start x=-1.10: random policy reaches the flag: False
+    start x=-0.89: random policy reaches the flag: False
+    start x=-0.67: random policy reaches the flag: False
+    start x=-0.46: random policy reaches the flag: False
+    start x=-0.24: random policy reaches the flag: False
+    start x=-0.03: random policy reaches the flag: False
+    start x=+0.19: random policy reaches the flag: False
+    start x=+0.40: random policy reaches the flag: False
+    options-MDP step: success True after 40 steps, return -33.1
+
+A random policy never builds up the momentum MountainCar needs within H = 200 steps; the
+option policy of the options-MDP step (push in the direction of motion) reaches the flag.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 ``import gym_options`` registers the InitSet-* envs; it needs only gymnasium and numpy (each
 domain imports its simulator when made).
 
-Example:
+Examples:
     >>> import gymnasium as gym, gym_options
     >>> env = gym.make("InitSet-FourRooms-Symbolic-v0")
     >>> [o.name for o in env.unwrapped.options]
@@ -12,11 +12,12 @@ Example:
 
 from __future__ import annotations
 
-from gymnasium.envs.registration import WrapperSpec, register, registry
+from gymnasium.envs.registration import register, registry
 
 from gym_options.domain import OptionsDomain, OptionsEnv, find_domain
 from gym_options.errors import Error
 from gym_options.options import Option
+from gym_options.registration import VIEW_REGISTRATION
 from gym_options.snapshots.base import Snapshot, SnapshotBackend
 from gym_options.wrappers import (
     FixedSampler,
@@ -27,6 +28,7 @@ from gym_options.wrappers import (
     UniformSampler,
 )
 
+#: the package version; pyproject.toml and sb3_initsets read it from here.
 __version__ = "0.1.0"
 
 __all__ = [
@@ -47,31 +49,31 @@ __all__ = [
     "ENV_IDS",
 ]
 
-_VIEW = WrapperSpec("OptionExecution", "gym_options.wrappers.option_execution:OptionExecution", {})
-
-#: id -> (entry point, kwargs)
+_REG = "gym_options.registration"
+#: id -> (entry point: a ViewCreator in gym_options.registration, default kwargs)
 _ENVS: dict[str, tuple[str, dict]] = {
-    "InitSet-FourRooms-v0": ("gym_options.domains.four_rooms:FourRoomsEnv", {}),
-    "InitSet-FourRooms-Symbolic-v0": (
-        "gym_options.domains.four_rooms:FourRoomsEnv",
-        {"obs_type": "symbolic"},
+    "InitSet-FourRooms-v0": (f"{_REG}:four_rooms", {}),
+    "InitSet-FourRooms-Symbolic-v0": (f"{_REG}:four_rooms", {"obs_type": "symbolic"}),
+    # with a task reward (reach the bottom-right room's centre), for policies over options
+    "InitSet-FourRooms-Task-v0": (
+        f"{_REG}:four_rooms",
+        {"obs_type": "symbolic", "task_cell": (14, 14)},
     ),
-    "InitSet-MontezumaRevenge-v0": ("gym_options.domains.montezuma:MontezumaRevengeEnv", {}),
-    "InitSet-AntMediumMaze-v0": ("gym_options.domains.ant_maze:AntMediumMazeEnv", {}),
-    "InitSet-AntMediumMaze-Eval-v0": (
-        "gym_options.domains.ant_maze:AntMediumMazeEnv",
-        {"eval_mode": True},
-    ),
-    "InitSet-Door-v0": ("gym_options.domains.manipulation:DoorEnv", {}),
-    "InitSet-Lever-v0": ("gym_options.domains.manipulation:LeverEnv", {}),
-    "InitSet-Slide-v0": ("gym_options.domains.manipulation:SlideEnv", {}),
+    "InitSet-MontezumaRevenge-v0": (f"{_REG}:montezuma", {}),
+    "InitSet-AntMediumMaze-v0": (f"{_REG}:ant_medium_maze", {}),
+    "InitSet-AntMediumMaze-Eval-v0": (f"{_REG}:ant_medium_maze", {"eval_mode": True}),
+    "InitSet-Door-v0": (f"{_REG}:door", {}),
+    "InitSet-Lever-v0": (f"{_REG}:lever", {}),
+    "InitSet-Slide-v0": (f"{_REG}:slide", {}),
 }
 
 ENV_IDS: tuple[str, ...] = tuple(_ENVS)
 
+# gym.make(id, sampler=..., reward_type=..., horizon=...) configures the option-execution view
+# the creator returns (see gym_options.registration); everything else goes to the domain.
 for _id, (_entry, _kwargs) in _ENVS.items():
     if _id not in registry:
-        register(_id, entry_point=_entry, kwargs=_kwargs, additional_wrappers=(_VIEW,))
+        register(_id, entry_point=_entry, kwargs=_kwargs, **VIEW_REGISTRATION)
 
 
 def make(env_id: str, **kwargs):  # noqa: ANN201 - returns gym.Env

@@ -207,7 +207,7 @@ class OptionsEnv(gym.Wrapper, OptionsDomain, gym.utils.RecordConstructorArgs):
         failure: optional ``unwrapped_env -> bool``; True ends a rollout as a failure.
         name: the snapshot domain name (defaults to the env's spec id or class name).
 
-    Example:
+    Examples:
         >>> import gymnasium as gym, numpy as np
         >>> from gym_options import Option, OptionsEnv
         >>> from gym_options.snapshots.base import SnapshotBackend

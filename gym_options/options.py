@@ -35,7 +35,7 @@ class Option:
             options-MDP view when no learned initiation function is set).
         info: free-form metadata (e.g. the region a goal was drawn from).
 
-    Example:
+    Examples:
         >>> import numpy as np
         >>> o = Option("reach_corner", goal=np.array([1.0, 1.0]), horizon=20)
         >>> o.sample_goal(np.random.default_rng(0))

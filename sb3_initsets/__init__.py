@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__version__ = "0.1.0"
+from gym_options import __version__  # the version lives in one place: gym_options/__init__.py
 
 # public name -> module that defines it
 _LAZY: dict[str, str] = {
@@ -24,7 +24,7 @@ _LAZY: dict[str, str] = {
     "RainbowDQN": "sb3_initsets.rainbow",
 }
 
-__all__ = sorted(_LAZY)
+__all__ = [*sorted(_LAZY), "__version__"]
 
 
 def __getattr__(name: str) -> Any:

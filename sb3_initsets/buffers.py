@@ -13,7 +13,7 @@ The goal is the ``desired_goal`` entry of the stored observation (relabelled by 
 initiation target built from these samples should end the bootstrap where the cumulant is 1:
 ``y = c + gamma * (1 - max(done, c)) * V(s', g)``, since the option terminates on reaching g.
 
-Example:
+Examples:
     >>> import gymnasium as gym, gym_options
     >>> from stable_baselines3 import DQN
     >>> model = DQN("MultiInputPolicy", gym.make("InitSet-FourRooms-Symbolic-v0"),

@@ -19,7 +19,7 @@ callback writes it when ``learn`` ends and, when it exists, loads it at the next
 ``_init_callback``, so ``model.save`` + ``DQN.load`` + ``learn(..., reset_num_timesteps=False)``
 with a new callback continues where training stopped.
 
-Example:
+Examples:
     >>> import gymnasium as gym, gym_options
     >>> from stable_baselines3 import DQN
     >>> model = DQN("MultiInputPolicy", gym.make("InitSet-FourRooms-Symbolic-v0"),
@@ -41,12 +41,26 @@ from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
+from gym_options.errors import suggest
 from sb3_initsets.learners.classifiers import InitiationClassifier
 from sb3_initsets.learners.ivf import IVF
 
-__all__ = ["IVFCallback", "InitiationClassifierCallback", "option_spaces", "n_options_of"]
+__all__ = [
+    "IVFCallback",
+    "InitiationClassifierCallback",
+    "CALLBACK_IVF_DEFAULTS",
+    "option_spaces",
+    "n_options_of",
+]
 
 _KEYS = ("achieved_goal", "desired_goal", "observation")
+
+#: IVF settings of IVFCallback unless ``ivf_kwargs`` overrides them. gamma 1: V is the
+#: probability of success within the option's horizon (cut-offs count as failures), the figure
+#: a Monte Carlo rollout measures; learning rate 1e-3 and target rate 0.05 (10x Table 4's) let
+#: the IVF follow the option policy within a few thousand updates (docs/learners.md has the
+#: measurements behind them).
+CALLBACK_IVF_DEFAULTS: dict[str, Any] = {"gamma": 1.0, "learning_rate": 1e-3, "tau": 0.05}
 
 
 def option_spaces(observation_space: spaces.Space, owner: str) -> tuple[spaces.Dict, spaces.Box]:
@@ -100,7 +114,12 @@ class _OptionCallback(BaseCallback):
     def _setup_spaces(self) -> None:
         self.state_space, self.goal_space = option_spaces(self.model.observation_space, self._owner)
         self.state_keys = list(self.state_space.spaces)
-        self.n_options = n_options_of(self.model.get_env(), self._owner)
+        env = self.model.get_env()
+        self.n_options = n_options_of(env, self._owner)
+        try:
+            self.option_names: list[str] = list(env.get_attr("option_names", indices=[0])[0])
+        except AttributeError:  # a custom view without names: indices only
+            self.option_names = []
 
     def _last_obs(self) -> dict[str, np.ndarray]:
         if getattr(self.model, "_vec_normalize_env", None) is not None:
@@ -132,11 +151,16 @@ class IVFCallback(_OptionCallback):
 
     :param ivf: an existing IVF to keep training (its spaces must match the model's); default
         builds one from the model's spaces in ``_init_callback``.
-    :param ivf_kwargs: IVF constructor arguments (Table 4 defaults otherwise).
+    :param ivf_kwargs: IVF constructor arguments, over :data:`CALLBACK_IVF_DEFAULTS` (gamma 1,
+        learning rate 1e-3, tau 0.05) and Table 4's defaults for the rest.
     :param train_freq: run IVF updates every ``train_freq`` env steps (callback calls).
     :param gradient_steps: minibatch updates each time. The default, 4 every 32 steps, is 1/8
         update per transition, sampled and converted in one batch; ``train_freq=16`` gives
         SB3 DQN's own ratio of 1/4 (see docs/benchmarks.md for the cost of each).
+    :param horizon_is_failure: a rollout cut off by the option's horizon ends as a failure
+        (done, target 0), so V(s, g) is the probability of success within the horizon, what
+        rolling the policy out from s measures; False bootstraps through cut-offs (the value
+        of the policy without a time limit).
     :param learning_starts: first update once the IVF replay holds this many transitions
         (default: the IVF batch size).
     :param bootstrap: ``"policy"`` bootstraps with the model's greedy action at s' (evaluates
@@ -159,6 +183,7 @@ class IVFCallback(_OptionCallback):
         gradient_steps: int = 4,
         learning_starts: int | None = None,
         bootstrap: str = "policy",
+        horizon_is_failure: bool = True,
         save_path: str | os.PathLike | None = None,
         resume: bool = True,
         verbose: int = 0,
@@ -176,6 +201,7 @@ class IVFCallback(_OptionCallback):
         self.train_freq, self.gradient_steps = int(train_freq), int(gradient_steps)
         self.learning_starts = learning_starts
         self.bootstrap = bootstrap
+        self.horizon_is_failure = bool(horizon_is_failure)
         self.save_path = None if save_path is None else os.fspath(save_path)
         self.resume = resume
         self._n_success = 0
@@ -192,7 +218,7 @@ class IVFCallback(_OptionCallback):
                 self.goal_space,
                 action_space,
                 device=self.model.device,
-                **self.ivf_kwargs,
+                **{**CALLBACK_IVF_DEFAULTS, **self.ivf_kwargs},
             )
         for name, mine, theirs in (
             ("observation_space", self.ivf.observation_space, self.state_space),
@@ -229,9 +255,8 @@ class IVFCallback(_OptionCallback):
         c = np.fromiter((info["is_success"] for info in infos), np.float32, n)
         trunc = np.fromiter((info.get("TimeLimit.truncated", False) for info in infos), bool, n)
         actions = self.locals.get("buffer_actions", self.locals.get("actions"))
-        self.ivf.add(
-            {k: last[k] for k in keys}, last["desired_goal"], actions, nxt, c, dones & ~trunc
-        )
+        done = dones if self.horizon_is_failure else dones & ~trunc
+        self.ivf.add({k: last[k] for k in keys}, last["desired_goal"], actions, nxt, c, done)
         if dones.any():
             self._n_episodes += int(dones.sum())
             self._n_success += int(c[dones].sum())
@@ -398,9 +423,36 @@ class InitiationClassifierCallback(_OptionCallback):
         self.logger.record("initiation/n_negative", sum(c.n_negative for c in self.classifiers))
         return out
 
-    def predict_proba(self, obs: dict[str, np.ndarray], options: np.ndarray) -> np.ndarray:
-        """P(s in I_o) for a batch of Dict observations and option ids, shape ``[N]``."""
-        options = np.asarray(options, dtype=np.int64)
+    def option_ids(self, options: Any) -> np.ndarray:
+        """Option indices for a batch given by index or by name (as ``env.reset`` accepts)."""
+        raw = np.atleast_1d(np.asarray(options, dtype=object))
+        names = self.option_names
+        ids = np.empty(len(raw), np.int64)
+        for i, o in enumerate(raw):
+            if isinstance(o, str):
+                if o not in names:
+                    raise ValueError(
+                        f"Unknown option {o!r}; options are {names}.{suggest(o, names)}"
+                    )
+                ids[i] = names.index(o)
+            elif isinstance(o, (int, np.integer)) and not isinstance(o, (bool, np.bool_)):
+                if not 0 <= int(o) < self.n_options:
+                    raise ValueError(
+                        f"option index {int(o)} is out of range: the env has {self.n_options} "
+                        f"options (0..{self.n_options - 1})"
+                    )
+                ids[i] = int(o)
+            else:
+                raise TypeError(f"options must be option indices or names, got {o!r}")
+        return ids
+
+    def predict_proba(self, obs: dict[str, np.ndarray], options: Any) -> np.ndarray:
+        """P(s in I_o) for a batch of Dict observations and options (indices or names), ``[N]``."""
+        if not self.classifiers:
+            raise RuntimeError(
+                "InitiationClassifierCallback has no classifiers yet: they are built when learn() starts"
+            )
+        options = self.option_ids(options)
         out = np.empty(len(options), np.float32)
         for o in np.unique(options):
             idx = np.flatnonzero(options == o)

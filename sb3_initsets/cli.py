@@ -4,6 +4,10 @@ initsets accuracy --env InitSet-FourRooms-Symbolic-v0 --method weighted --episod
 initsets compare runs/* --out runs/compare
 initsets main            # the README's main job: binary vs weighted vs gvf on FourRooms
 initsets demo            # ground truth: BFS and random controllers from every start state
+initsets --version
+
+Every command runs torch single-threaded unless ``--threads N`` says otherwise (small networks
+run several times faster on one thread than on torch's default pool; see README "Threads").
 """
 
 from __future__ import annotations
@@ -176,11 +180,32 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--seed", type=int, default=0)
     demo.set_defaults(func=_demo)
+
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    threads_help = "torch threads (default 1: small networks run fastest single-threaded)"
+    p.add_argument("--threads", type=int, default=1, help=threads_help)
+    for sp in sub.choices.values():  # also accepted after the command; SUPPRESS keeps the top one
+        sp.add_argument("--threads", type=int, default=argparse.SUPPRESS, help=threads_help)
     return p
+
+
+def _version() -> str:
+    from gym_options import __version__
+
+    return __version__
+
+
+def _set_threads(n: int) -> None:
+    if n < 1:
+        raise SystemExit(f"initsets: --threads must be >= 1, got {n}")
+    import torch
+
+    torch.set_num_threads(n)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _set_threads(args.threads)
     return int(args.func(args) or 0)
 
 

@@ -1,10 +1,12 @@
-"""Every example runs end to end on a tiny budget."""
+"""Every example runs end to end on a tiny budget, and documents its full-budget output."""
 
 from __future__ import annotations
 
 import importlib.util
 import sys
 from pathlib import Path
+
+import pytest
 
 EXAMPLES = Path(__file__).parents[1] / "examples"
 
@@ -17,6 +19,14 @@ def load(name: str):
     return mod
 
 
+@pytest.mark.parametrize("path", sorted(EXAMPLES.glob("*.py")), ids=lambda p: p.stem)
+def test_example_documents_its_output(path: Path) -> None:
+    mod = load(path.stem)
+    doc = mod.__doc__ or ""
+    assert "Expected output" in doc and "PLACEHOLDER" not in doc, path.name
+    assert hasattr(mod, "Config") and hasattr(mod, "main"), path.name
+
+
 def test_options_for_your_env() -> None:
     mod = load("options_for_your_env")
     outcomes = mod.main(mod.Config(n_start_states=3, horizon=60))
@@ -24,11 +34,47 @@ def test_options_for_your_env() -> None:
     assert outcomes[-1]  # the energy-pumping option policy reaches the flag from the valley
 
 
+def _check_ivf_report(out: dict[str, float]) -> None:
+    assert 0.0 <= out["success"] <= 1.0 and 0.0 <= out["mae"] <= 1.0
+
+
 def test_ivf_callback_four_rooms() -> None:
     mod = load("ivf_callback_four_rooms")
-    admitted = mod.main(mod.Config(steps=600, learning_starts=200))
-    assert set(admitted) == {"top_left", "top_right", "bottom_left", "bottom_right"}
-    assert all(0.0 <= v <= 1.0 for v in admitted.values())
+    _check_ivf_report(mod.main(mod.Config(steps=600, learning_starts=200)))
+
+
+def test_ivf_callback_point_mass() -> None:
+    mod = load("ivf_callback_point_mass")
+    _check_ivf_report(mod.main(mod.Config(steps=300, learning_starts=100)))
+
+
+def test_weighted_vs_binary_four_rooms() -> None:
+    mod = load("weighted_vs_binary_four_rooms")
+    out = mod.main(mod.Config(steps=600, learning_starts=200))
+    assert set(out) == {"true_size", "weighted", "binary"}
+    assert all(0.0 <= v <= 1.0 for v in out.values())
+
+
+def test_maskable_ppo_options_mdp() -> None:
+    mod = load("maskable_ppo_options_mdp")
+    out = mod.main(mod.Config(steps=256, eval_episodes=5))
+    assert out["trained"] > 0  # the exact initiation sets always leave a way to the task
+
+
+def test_dqn_montezuma() -> None:
+    mod = load("dqn_montezuma")
+    cfg = mod.Config(steps=120, horizon=20, learning_starts=60, buffer_size=300, n_eval_states=2)
+    _check_ivf_report(mod.main(cfg))
+
+
+def test_td3_door() -> None:
+    mod = load("td3_door")
+    _check_ivf_report(mod.main(mod.Config(steps=60, horizon=20, learning_starts=45, n_eval_states=2)))
+
+
+def test_td3_her_ivf_ant_maze() -> None:
+    mod = load("td3_her_ivf_ant_maze")
+    _check_ivf_report(mod.main(mod.Config(steps=60, horizon=20, learning_starts=45, n_eval_states=2)))
 
 
 def test_accuracy_experiment(tmp_path) -> None:

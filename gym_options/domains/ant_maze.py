@@ -124,7 +124,7 @@ OBS_BOUND = 1e4
 def to_paper_frame(xy: np.ndarray) -> np.ndarray:
     """Map gymnasium-robotics (MuJoCo) x, y to the paper's frame; vectorised over leading axes.
 
-    Example:
+    Examples:
         >>> to_paper_frame([[-10.0, 10.0], [10.0, -10.0]])  # the start and goal cell centres
         array([[ 0.,  0.],
                [20., 20.]])
@@ -257,7 +257,7 @@ class AntMediumMazeEnv(gym.Env, OptionsDomain):
         max_episode_steps: the domain truncates its own episodes after this many steps.
         include_cfrc_ext_in_observation: append gymnasium's Ant contact forces (78 entries).
 
-    Example:
+    Examples:
         >>> import gymnasium as gym, gym_options
         >>> env = gym.make("InitSet-AntMediumMaze-v0")
         >>> obs, info = env.reset(seed=0, options={"option": "reach_goal"})

@@ -26,10 +26,15 @@ Start states S0:
     facing east (dir 0). Orientation is fixed so |S0| counts positions, as in the paper.
 
 Rewards / Termination:
-    The domain itself has no task reward and never terminates; the option views add success.
+    By default the domain has no task reward and never terminates; the option views add
+    success. With ``task_cell=(x, y)`` it has a task: reward 1.0 and ``terminated`` when the
+    agent steps onto that cell (what a policy over options, e.g. MaskablePPO on the
+    :class:`~gym_options.wrappers.OptionsMDP` view, learns to reach); 0.0 otherwise.
 
 Registered Configurations:
-    ``InitSet-FourRooms-v0`` (grayscale), ``InitSet-FourRooms-Symbolic-v0``; both return the
+    ``InitSet-FourRooms-v0`` (grayscale), ``InitSet-FourRooms-Symbolic-v0``, and
+    ``InitSet-FourRooms-Task-v0`` (symbolic, ``task_cell=(14, 14)``: the task is to reach the
+    bottom-right room's centre); all return the
     :class:`~gym_options.wrappers.OptionExecution` view from ``gym.make``.
 """
 
@@ -102,6 +107,7 @@ class FourRoomsEnv(gym.Env, OptionsDomain):
         layout_seed: int = 0,
         horizon: int = 50,
         full_action_space: bool = False,
+        task_cell: tuple[int, int] | None = None,
         render_mode: str | None = None,
     ) -> None:
         if obs_type not in OBS_TYPES:
@@ -116,6 +122,15 @@ class FourRoomsEnv(gym.Env, OptionsDomain):
         self.layout_seed = int(layout_seed)
         self.render_mode = render_mode
         self.grid, self.free = _layout(self.layout_seed)
+        if task_cell is not None:
+            tx, ty = (int(v) for v in task_cell)
+            if not (0 <= tx < SIZE and 0 <= ty < SIZE and self.free[tx, ty]):
+                raise ValueError(
+                    f"task_cell {tuple(task_cell)!r} is not a free cell of the grid; room "
+                    f"interiors are x, y in 1..8 and 10..17 (room centres: {ROOM_CENTRES})"
+                )
+            task_cell = (tx, ty)
+        self.task_cell = task_cell
         # MiniGrid's agent state, under MiniGrid's attribute names (MiniGridBackend reads them)
         self.agent_pos: tuple[int, int] = (1, 1)
         self.agent_dir = 0
@@ -206,7 +221,8 @@ class FourRoomsEnv(gym.Env, OptionsDomain):
             x, y = self.agent_pos[0] + dx, self.agent_pos[1] + dy
             if self.free[x, y]:
                 self.agent_pos = (x, y)
-        return self._observe(), 0.0, False, False, {}
+        at_task = self.task_cell is not None and self.agent_pos == self.task_cell
+        return self._observe(), float(at_task), at_task, False, {}
 
     def _observe(self) -> np.ndarray:
         x, y = self.agent_pos

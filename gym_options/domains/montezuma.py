@@ -186,7 +186,7 @@ class MontezumaRevengeEnv(gym.Env, OptionsDomain):
             ``reset()`` without a start state starts a new game.
         render_mode: None or ``"rgb_array"`` (the 210x160 RGB screen).
 
-    Example:
+    Examples:
         >>> import gymnasium as gym, gym_options
         >>> env = gym.make("InitSet-MontezumaRevenge-v0")
         >>> obs, info = env.reset(seed=0, options={"option": "get_key", "start_state": 0})

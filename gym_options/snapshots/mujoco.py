@@ -106,7 +106,7 @@ class MujocoState:
         spec: the ``mujoco.mjtState`` mask it was captured with.
         layout: ``(name, start, stop)`` of each component, e.g. ``("qpos", 1, 16)``.
 
-    Example:
+    Examples:
         >>> import mujoco
         >>> m = mujoco.MjModel.from_xml_string(
         ...     "<mujoco><worldbody><body><freejoint/><geom size='.1'/></body></worldbody></mujoco>")
@@ -220,7 +220,7 @@ class MujocoBackend(SnapshotBackend):
             ``"physics"``, ``"fullphysics"`` or an int mask of ``mujoco.mjtState`` bits.
         contact_forces: recompute ``cfrc_ext`` after a restore (gymnasium's Ant observes it).
 
-    Example:
+    Examples:
         >>> import gymnasium as gym
         >>> env = gym.make("InvertedPendulum-v5")
         >>> _ = env.reset(seed=0)

@@ -10,7 +10,7 @@ then puts the gripper commands and nullspace targets back and resets every contr
 to the restored pose
 (what robosuite's own reset does), so the first action after a restore is a delta from there.
 
-Example:
+Examples:
     >>> from gym_options.domains.manipulation import DoorEnv
     >>> from gym_options.snapshots.robosuite import RobosuiteBackend
     >>> env = DoorEnv(); _ = env.reset(options={"start_state": 0})

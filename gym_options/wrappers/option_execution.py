@@ -44,7 +44,7 @@ class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
         reward_type: ``"sparse"`` (default; 1/0) or ``"negative"`` (0 on success, else -1);
             ``compute_reward`` follows the same convention.
 
-    Example:
+    Examples:
         >>> import gymnasium as gym, gym_options
         >>> env = gym.make("InitSet-FourRooms-Symbolic-v0")
         >>> obs, info = env.reset(seed=0, options={"option": "top_left", "start_state": 0})
@@ -95,6 +95,11 @@ class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
     def n_options(self) -> int:
         return len(self.domain.options)
 
+    @property
+    def option_names(self) -> list[str]:
+        """Names of the domain's options, in index order (what ``reset`` accepts as ``option``)."""
+        return self.domain.option_names
+
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -134,14 +139,33 @@ class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
 
     def _check_goal(self, goal: Any) -> np.ndarray:
         g = np.asarray(goal, dtype=np.float32)
-        shape = self.domain.goal_space.shape
-        if g.shape != shape:
+        space = self.domain.goal_space
+        if g.shape != space.shape:
+            raise ValueError(f"goal has shape {g.shape}, expected {space.shape} (the goal space {space})")
+        if not space.contains(g):
             raise ValueError(
-                f"goal has shape {g.shape}, expected {shape} (the goal space {self.domain.goal_space})"
+                f"goal {g.tolist()} is outside the goal space {space} "
+                f"(low {space.low.tolist()}, high {space.high.tolist()})"
             )
         return g.copy()
 
+    def _check_action(self, action: Any) -> None:
+        space = self.action_space
+        if isinstance(space, spaces.Discrete):
+            if not space.contains(action):
+                hi = space.start + space.n - 1
+                raise ValueError(
+                    f"action {action!r} is not in the action space {space}: expected an int in "
+                    f"{space.start}..{hi}"
+                )
+        elif isinstance(space, spaces.Box) and np.shape(action) != space.shape:
+            # Box bounds are left to the domain (SB3 clips; envs clip), the shape is not
+            raise ValueError(
+                f"action has shape {np.shape(action)}, expected {space.shape} (the action space {space})"
+            )
+
     def step(self, action: Any) -> tuple[dict[str, Any], SupportsFloat, bool, bool, dict[str, Any]]:
+        self._check_action(action)
         obs, task_reward, term, trunc, info = self.env.step(action)
         self._t += 1
         d = self.domain
@@ -164,6 +188,19 @@ class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
         self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None
     ) -> np.ndarray:
         """Vectorised reward (HER-compatible): 1/0 where the goal is reached/not (``"sparse"``),
-        0/-1 with ``reward_type="negative"``."""
-        r = np.asarray(self.domain.goal_reached(achieved_goal, desired_goal), dtype=np.float32)
+        0/-1 with ``reward_type="negative"``.
+
+        Raises:
+            ValueError: when the two goal arrays differ in shape or their last axis is not the
+                goal dimension.
+        """
+        a, d = np.asarray(achieved_goal), np.asarray(desired_goal)
+        dim = self.domain.goal_space.shape[-1]
+        if a.shape != d.shape or a.shape[-1:] != (dim,):
+            raise ValueError(
+                f"compute_reward: achieved_goal has shape {a.shape} and desired_goal {d.shape}; "
+                f"they must have the same shape, ending in the goal dimension {dim} "
+                f"(e.g. ({dim},) or (batch, {dim}))"
+            )
+        r = np.asarray(self.domain.goal_reached(a, d), dtype=np.float32)
         return r - 1.0 if self.reward_type == "negative" else r

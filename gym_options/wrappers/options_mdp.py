@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from typing import Any, Protocol, SupportsFloat, runtime_checkable
 
@@ -11,7 +12,25 @@ from gymnasium import spaces
 
 from gym_options.domain import OptionsDomain, find_domain
 
-__all__ = ["OptionsMDP", "OptionPolicy"]
+__all__ = ["OptionsMDP", "OptionPolicy", "InitiationWarning"]
+
+
+class InitiationWarning(UserWarning):
+    """No option may start in the current state of an :class:`OptionsMDP`."""
+
+
+def _refuse_option_execution(env: gym.Env) -> None:
+    from gym_options.wrappers.option_execution import OptionExecution
+
+    e: Any = env
+    while isinstance(e, gym.Wrapper):
+        if isinstance(e, OptionExecution):
+            raise TypeError(
+                f"OptionsMDP needs the options domain, not an option-execution view: got {env}. "
+                "Pass the domain (e.g. gym.make('InitSet-...').unwrapped) and the option policy "
+                "trained on the view."
+            )
+        e = e.env
 
 
 @runtime_checkable
@@ -58,6 +77,7 @@ class OptionsMDP(gym.Wrapper, gym.utils.RecordConstructorArgs):
         max_decisions: int | None = 100,
         initiation_fn: InitiationFn | None = None,
     ) -> None:
+        _refuse_option_execution(env)
         domain = find_domain(env)
         if not domain.options:
             raise ValueError(f"{type(domain).__name__} has no options; add one with add_option()")
@@ -105,8 +125,18 @@ class OptionsMDP(gym.Wrapper, gym.utils.RecordConstructorArgs):
             mask = np.asarray(self.initiation_fn(d, self._obs), dtype=bool).reshape(-1)[:n]
             if mask.shape != (n,):
                 raise ValueError(f"initiation_fn returned {mask.shape[0]} values for {n} options")
-            return mask
-        return np.array([o.initiation is None or bool(o.initiation(d)) for o in d.options[:n]])
+        else:
+            mask = np.array([o.initiation is None or bool(o.initiation(d)) for o in d.options[:n]])
+        if not mask.any():
+            # MaskablePPO cannot sample from an all-False mask (its distribution becomes NaN)
+            warnings.warn(
+                f"OptionsMDP: no option can start in the current state {d.state_key()!r} "
+                f"(initiation mask {mask.tolist()} over {d.option_names[:n]}); a masked policy "
+                "has nothing to choose. Check the initiation_fn / Option.initiation predicates.",
+                InitiationWarning,
+                stacklevel=2,
+            )
+        return mask
 
     action_masks = initiation_mask
 

@@ -28,6 +28,18 @@ class TaskSampler(ABC):
     def restart(self) -> None:
         """Forget any internal position (called on a seeded reset so seeding is reproducible)."""
 
+    # Value semantics: gym.make(env.spec) rebuilds the view from a copy of the sampler and
+    # checks that the rebuilt wrapper spec equals the recorded one.
+    def __eq__(self, other: object) -> bool:
+        return type(self) is type(other) and vars(self) == vars(other)
+
+    def __hash__(self) -> int:
+        return hash(type(self))
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if not k.startswith("_"))
+        return f"{type(self).__name__}({args})"
+
 
 class RoundRobinSampler(TaskSampler):
     """Cycle through every start state and, inside each, every option (Algorithm 1's order)."""

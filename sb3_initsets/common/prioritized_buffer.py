@@ -334,7 +334,7 @@ class PrioritizedReplayBuffer(_PrioritizedNStepMixin, ReplayBuffer):
     :param beta: default importance-sampling exponent, used when ``sample`` gets no ``beta``.
     :param eps: added to every priority so that no transition gets probability 0.
 
-    Example:
+    Examples:
         >>> import numpy as np
         >>> from gymnasium import spaces
         >>> buf = PrioritizedReplayBuffer(8, spaces.Box(-1, 1, (2,)), spaces.Discrete(2), n_steps=2)

@@ -32,7 +32,7 @@ class SumTree:
     :param branching: children per node (>= 2).
     :raises ValueError: if ``capacity`` is not a positive integer or ``branching < 2``.
 
-    Example:
+    Examples:
         >>> import numpy as np
         >>> tree = SumTree(4)
         >>> tree.update(np.array([0, 1, 2, 3]), np.array([1.0, 0.0, 3.0, 0.0]))

@@ -59,7 +59,7 @@ def equation1_weights(
     """Equation 1 weights: positives ``clip(V, 0, 1)`` (only if ``reweight="both"``, else 1),
     negatives ``1 - clip(V, 0, 1)``; ``reweight="none"`` gives all ones.
 
-    Example:
+    Examples:
         >>> equation1_weights(np.array([0.9, 0.2, 1.3]), np.array([1, 0, 0]), "both").round(2)
         array([0.9, 0.8, 0. ])
         >>> equation1_weights(np.array([0.9, 0.2]), np.array([1, 0])).round(2)
@@ -81,7 +81,7 @@ def equation1_weights(
 def class_balance(labels: np.ndarray) -> np.ndarray:
     """Per-example factor: the minority class gets ``n_majority / n_minority``, the rest 1.
 
-    Example:
+    Examples:
         >>> class_balance(np.array([1, 0, 0, 0])).tolist()
         [3.0, 1.0, 1.0, 1.0]
     """
@@ -156,7 +156,7 @@ class InitiationClassifier:
         net_arch: hidden sizes after the encoder.
         device, seed: torch device and the seed of initialisation and minibatch order.
 
-    Example:
+    Examples:
         >>> import numpy as np
         >>> from gymnasium import spaces
         >>> clf = InitiationClassifier(spaces.Box(-1, 1, (1,)), spaces.Box(-1, 1, (1,)), seed=0)

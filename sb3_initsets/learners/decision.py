@@ -22,7 +22,7 @@ __all__ = ["InitiationDecision"]
 class InitiationDecision:
     """Thresholding with a gestation period.
 
-    Example:
+    Examples:
         >>> d = InitiationDecision(n_options=2, gestation=1)
         >>> d.decide(np.array([0.1, 0.1]), np.array([0, 1])).tolist()   # both in gestation
         [True, True]

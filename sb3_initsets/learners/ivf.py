@@ -75,7 +75,7 @@ class IVF:
         device: torch device.
         seed: seeds the network initialisation and replay sampling.
 
-    Example:
+    Examples:
         >>> import numpy as np
         >>> from gymnasium import spaces
         >>> ivf = IVF(spaces.Box(0, 1, (3,)), spaces.Box(0, 1, (2,)), spaces.Discrete(3), seed=0)

@@ -11,7 +11,7 @@ It composes the pieces of this package the way Algorithm 1 of the appendix uses 
 Table 2's scale, and every option is available during its gestation period.
 
 Classes:
-    InitiationLearner
+    InitiationLearner: the composed initiation learner Algorithm 1 drives.
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ class InitiationLearner:
         key_fn: observation -> hashable key for the count bonus when ``keys`` are not given.
         seed: seeds every network, replay and the random baseline.
 
-    Example:
+    Examples:
         >>> import numpy as np
         >>> from gymnasium import spaces
         >>> L = InitiationLearner("weighted", optimistic=True, n_options=2,

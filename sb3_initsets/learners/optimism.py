@@ -50,7 +50,7 @@ def default_key(obs: Any) -> Hashable:
 class CountBonus:
     """``c / sqrt(N(s, o) + 1)`` over hashable state keys.
 
-    Example:
+    Examples:
         >>> cb = CountBonus(n_options=2, scale=0.5)
         >>> cb.count([(1, 2), (1, 2), (3, 4)], [0, 0, 1])
         >>> cb.bonus([(1, 2), (3, 4), (1, 2)], [0, 1, 1]).round(4).tolist()

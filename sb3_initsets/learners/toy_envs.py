@@ -44,7 +44,7 @@ Snapshots hold the position only: the chain's slip draws come from the env's ``n
 which a restore deliberately does not rewind (so repeated rollouts from one start state are
 independent, as the Monte Carlo ground truth needs).
 
-Example:
+Examples:
     >>> env = make_chain(n_states=6, slip=0.2)
     >>> obs, info = env.reset(seed=0, options={"option": "reach_end", "start_state": 0})
     >>> obs["observation"].argmax(), env.unwrapped.success_probabilities()[0, 1].round(3)
@@ -59,20 +59,15 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.envs.registration import WrapperSpec, register, registry
+from gymnasium.envs.registration import register, registry
 
 from gym_options.domain import OptionsDomain
 from gym_options.options import Option
+from gym_options.registration import VIEW_REGISTRATION, ViewCreator
 from gym_options.snapshots.base import Snapshot
 
 __all__ = ["SlipperyChainEnv", "PointMassEnv", "make_chain", "make_point_mass", "TOY_ENV_IDS"]
 
-_VIEW = WrapperSpec("OptionExecution", "gym_options.wrappers.option_execution:OptionExecution", {})
-_UNIFORM = WrapperSpec(
-    "OptionExecution",
-    "gym_options.wrappers.option_execution:OptionExecution",
-    {"sampler": "uniform"},
-)
 TOY_ENV_IDS = ("InitSet-ToyChain-v0", "InitSet-ToyPointMass-v0")
 
 
@@ -267,15 +262,18 @@ def make_point_mass(**kwargs: Any) -> gym.Env:
     return gym.make(TOY_ENV_IDS[1], **kwargs)
 
 
+# gym.make returns the option-execution view (view settings pass through, see
+# gym_options.registration); the point mass samples options and start states uniformly.
+chain_view = ViewCreator("sb3_initsets.learners.toy_envs:SlipperyChainEnv")
+point_mass_view = ViewCreator("sb3_initsets.learners.toy_envs:PointMassEnv")
 if TOY_ENV_IDS[0] not in registry:
     register(
-        TOY_ENV_IDS[0],
-        entry_point="sb3_initsets.learners.toy_envs:SlipperyChainEnv",
-        additional_wrappers=(_VIEW,),
+        TOY_ENV_IDS[0], entry_point="sb3_initsets.learners.toy_envs:chain_view", **VIEW_REGISTRATION
     )
 if TOY_ENV_IDS[1] not in registry:
     register(
         TOY_ENV_IDS[1],
-        entry_point="sb3_initsets.learners.toy_envs:PointMassEnv",
-        additional_wrappers=(_UNIFORM,),
+        entry_point="sb3_initsets.learners.toy_envs:point_mass_view",
+        kwargs={"sampler": "uniform"},
+        **VIEW_REGISTRATION,
     )

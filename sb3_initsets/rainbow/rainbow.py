@@ -83,7 +83,7 @@ def categorical_projection(
     :param support: evenly spaced atoms ``v_min ... v_max``, shape ``(n_atoms,)``.
     :return: projected probabilities, shape ``(batch, n_atoms)``; rows sum to the input rows.
 
-    Example:
+    Examples:
         >>> import torch as th
         >>> support = th.tensor([-1.0, 0.0, 1.0])
         >>> p = th.tensor([[0.2, 0.3, 0.5]])
@@ -178,7 +178,7 @@ class RainbowDQN(OffPolicyAlgorithm):
     :raises NotImplementedError: for ``HerReplayBuffer`` (or another non-prioritized buffer)
         combined with ``n_steps > 1`` or ``prioritized_replay=True``.
 
-    Example:
+    Examples:
         >>> from sb3_initsets import RainbowDQN
         >>> model = RainbowDQN("MlpPolicy", "CartPole-v1", learning_starts=64, buffer_size=1000,
         ...                    policy_kwargs=dict(net_arch=[32]), seed=0)

@@ -69,9 +69,10 @@ def test_ivf_callback_learns_and_logs(algo, env_id, kw, tmp_path):
     assert v.shape == (5,) and np.all((v >= 0) & (v <= 1))
 
 
-def test_stored_transitions_match_the_env(tmp_path):
+@pytest.mark.parametrize("horizon_is_failure", [True, False])
+def test_stored_transitions_match_the_env(horizon_is_failure, tmp_path):
     model = _model(DQN, gym.make("InitSet-FourRooms-Symbolic-v0"), tmp_path, learning_starts=1000)
-    cb = IVFCallback()
+    cb = IVFCallback(horizon_is_failure=horizon_is_failure)
     model.learn(200, callback=cb)
     rb, ivf = model.replay_buffer, cb.ivf
     np.testing.assert_array_equal(
@@ -83,11 +84,14 @@ def test_stored_transitions_match_the_env(tmp_path):
     np.testing.assert_array_equal(ivf._goal[:200], rb.observations["desired_goal"][:200, 0])
     np.testing.assert_array_equal(ivf._action[:200], rb.actions[:200, 0, 0])
     timeouts = rb.timeouts[:200, 0].astype(bool)
-    np.testing.assert_array_equal(ivf._done[:200], rb.dones[:200, 0] * ~timeouts)
+    # H = 50 cut-offs end the rollout as a failure (done 1, the default: V is the probability
+    # of success within H) or bootstrap (done 0)
+    expected_done = rb.dones[:200, 0] * (1 if horizon_is_failure else ~timeouts)
+    np.testing.assert_array_equal(ivf._done[:200], expected_done)
     np.testing.assert_array_equal(
         ivf._cumulant[:200], rb.rewards[:200, 0]
     )  # reward == success here
-    assert timeouts.sum() >= 3  # H = 50 cut-offs bootstrap (done 0)
+    assert timeouts.sum() >= 3
 
 
 @pytest.mark.parametrize("weighted", [True, False])
@@ -204,3 +208,20 @@ def test_bad_setups_raise_clear_errors(tmp_path):
         ValueError, match=re.escape("bootstrap='ivf' needs a Discrete action space")
     ):
         TD3("MultiInputPolicy", make_point_mass()).learn(10, callback=IVFCallback(bootstrap="ivf"))
+
+
+def test_classifier_predict_proba_takes_option_names(tmp_path):
+    env = gym.make("InitSet-FourRooms-Symbolic-v0")
+    model = _model(DQN, env, tmp_path)
+    cb = InitiationClassifierCallback(weighted=False)
+    model.learn(100, callback=cb)
+    obs, _ = env.reset(options={"option": 1, "start_state": 0})
+    batch = {k: v[None].repeat(2, 0) for k, v in obs.items()}
+    np.testing.assert_array_equal(
+        cb.predict_proba(batch, ["top_right", "bottom_left"]), cb.predict_proba(batch, [1, 2])
+    )
+    with pytest.raises(ValueError, match=re.escape("Unknown option 'top_rigth'; options are")):
+        cb.predict_proba(batch, ["top_rigth", 0])
+    msg = "option index 7 is out of range: the env has 4 options (0..3)"
+    with pytest.raises(ValueError, match=re.escape(msg)):
+        cb.predict_proba(batch, [7, 0])

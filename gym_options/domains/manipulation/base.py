@@ -481,7 +481,7 @@ def scripted_action(env: ManipulationDomain, *, speed: float = 0.5, kp: float = 
 class DoorEnv(ManipulationDomain):
     """InitSet-Door: open robosuite's door (no latch) to 0.3 rad; option ``open``.
 
-    Example:
+    Examples:
         >>> from gym_options.domains.manipulation import DoorEnv, scripted_action
         >>> env = DoorEnv(); obs, info = env.reset(options={"start_state": 0})
         >>> obs.shape, env.option_names, env.joint_goal, len(env.start_states)

@@ -1,0 +1,82 @@
+"""The IVF for a continuous-action option policy: TD3 + HER on the point mass, against Monte Carlo.
+
+The continuous counterpart of ``ivf_callback_four_rooms.py``: TD3 with HER learns to move a
+point in [-1, 1]^2 to each of the four corners (the options) while ``IVFCallback()`` learns
+V(s, g) with twin bounded critics evaluated at the actor's action. A horizon of 12 steps of
+at most 0.1 per axis makes the far start states unreachable, so the option succeeds from some
+of the 25 start states and not from others; the example rolls the deterministic actor out from
+every start state and prints the success rate, the IVF's mean value and their mean absolute
+error per option.
+
+    python examples/ivf_callback_point_mass.py            # 5,000 steps
+    python examples/ivf_callback_point_mass.py --steps 300
+
+Expected output (seed 0, 2 shared CPU cores):
+
+    EXPECTED_OUTPUT_PLACEHOLDER
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from stable_baselines3 import TD3, HerReplayBuffer
+
+from sb3_initsets import IVFCallback
+from sb3_initsets.evaluation import start_state_success, start_state_values, value_error
+from sb3_initsets.learners.toy_envs import make_point_mass
+
+
+@dataclass
+class Config:
+    steps: int = 5_000
+    """Environment steps of TD3 training."""
+    horizon: int = 12
+    """Option horizon H (steps of at most 0.1 per axis)."""
+    seed: int = 0
+    """Seed of the model and the env."""
+    learning_starts: int = 200
+    """Steps before TD3 updates (past the end of the first episodes, as HER needs)."""
+    threads: int = 1
+    """torch threads (small networks run fastest on one)."""
+
+
+def main(cfg: Config) -> dict[str, float]:
+    torch.set_num_threads(cfg.threads)
+    t0 = time.perf_counter()
+    env = make_point_mass(horizon=cfg.horizon)  # gym.make("InitSet-ToyPointMass-v0", ...)
+    model = TD3(
+        "MultiInputPolicy",
+        env,
+        replay_buffer_class=HerReplayBuffer,
+        learning_starts=cfg.learning_starts,
+        batch_size=128,
+        policy_kwargs={"net_arch": [64, 64]},
+        seed=cfg.seed,
+    )
+    ivf = IVFCallback()
+    model.learn(cfg.steps, callback=ivf)
+
+    success = start_state_success(model, env)
+    values = start_state_values(ivf.ivf, env)  # min(Q1, Q2)(s0, g, actor(s0, g))
+    print(f"{'option':10s}{'MC success':>12s}{'mean V':>9s}{'MAE':>8s}")
+    for o, name in enumerate(env.unwrapped.option_names):
+        err = value_error(values[o], success[o])
+        print(f"{name:10s}{success[o].mean():>12.3f}{values[o].mean():>9.3f}{err:>8.3f}")
+    mae = value_error(values, success)
+    print(f"MAE over {success.size} (option, start state) pairs: {mae:.3f}")
+    print(f"{cfg.steps} steps, {ivf.ivf.n_updates} IVF updates, {time.perf_counter() - t0:.0f} s")
+    return {"mae": mae, "success": float(success.mean()), "value": float(np.mean(values))}
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--steps", type=int, default=Config.steps)
+    p.add_argument("--seed", type=int, default=Config.seed)
+    p.add_argument("--threads", type=int, default=Config.threads)
+    a = p.parse_args()
+    main(Config(steps=a.steps, seed=a.seed, threads=a.threads))

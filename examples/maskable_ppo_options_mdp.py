@@ -1,0 +1,132 @@
+"""MaskablePPO over options: chain room-to-room options to a task goal, masked by initiation sets.
+
+``InitSet-FourRooms-Task-v0`` is FourRooms with a task reward: 1 for reaching the bottom-right
+room's centre (the plain FourRooms ids have no task reward, so a policy over options has
+nothing to learn there). On its options-MDP view one action runs one option (go to a room
+centre) to completion. With an option horizon of 18 primitive steps an option can only start
+where it reaches its centre within 18 steps, so from the top-left room the task takes two
+options (through the top-right or the bottom-left room). The initiation mask comes from the
+exact initiation sets (shortest-path distance <= H, from the domain's BFS); the option policy is
+the shortest-path controller. Swap in a learned option policy and learned initiation
+classifiers for the full hierarchical agent.
+
+MaskablePPO (sb3-contrib) reads the mask through ``env.action_masks()``. The example prints
+the fraction of episodes that reach the task within 10 option decisions and the mean number of
+decisions, for the untrained (random masked) policy and after training.
+
+    python examples/maskable_ppo_options_mdp.py           # 6,000 option decisions
+    python examples/maskable_ppo_options_mdp.py --steps 256
+
+Expected output (seed 0, 2 shared CPU cores):
+
+    EXPECTED_OUTPUT_PLACEHOLDER
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import torch
+from sb3_contrib import MaskablePPO
+
+import gym_options  # noqa: F401  (registers InitSet-*)
+from gym_options import OptionsMDP
+from gym_options.domains.four_rooms import SIZE, FourRoomsEnv
+
+
+@dataclass
+class Config:
+    steps: int = 6_000
+    """Option decisions of MaskablePPO training."""
+    horizon: int = 18
+    """Option horizon H in primitive steps."""
+    max_decisions: int = 10
+    """Episode length in option decisions."""
+    eval_episodes: int = 100
+    """Episodes per evaluation."""
+    seed: int = 0
+    """Seed of the model and the env."""
+    threads: int = 1
+    """torch threads (small networks run fastest on one)."""
+
+
+class ShortestPath:
+    """Option policy: the shortest-path controller to the goal cell in the observation."""
+
+    def __init__(self, domain: FourRoomsEnv) -> None:
+        self.domain = domain
+        self.dist = {o.info["cell"]: domain.distances_to(o.info["cell"]) for o in domain.options}
+
+    def __call__(self, obs: dict) -> int:
+        cell = tuple(int(v) for v in np.rint(obs["desired_goal"] * (SIZE - 1)))
+        d = self.domain
+        return int(d.greedy_actions(self.dist[cell], np.array([[*d.agent_cell, d.agent_dir]]))[0])
+
+
+def exact_initiation(horizon: int, policy: ShortestPath):
+    """I_o(s): the option reaches its centre within ``horizon`` steps from s."""
+
+    def initiation(domain: FourRoomsEnv, obs: np.ndarray) -> np.ndarray:
+        x, y = domain.agent_cell
+        here = [policy.dist[o.info["cell"]][x, y, domain.agent_dir] for o in domain.options]
+        return np.array([0 < d <= horizon for d in here])  # 0: already there, nothing to do
+
+    return initiation
+
+
+def evaluate(model: MaskablePPO | None, env: OptionsMDP, episodes: int) -> tuple[float, float]:
+    """Fraction of episodes that reach the task, mean decisions in those episodes."""
+    rng = np.random.default_rng(0)
+    wins, lengths = 0, []
+    for _ in range(episodes):
+        obs, _ = env.reset()
+        for k in range(1, env.max_decisions + 1):
+            mask = env.action_masks()
+            if model is None:
+                a = int(rng.choice(np.flatnonzero(mask)))
+            else:
+                a = int(model.predict(obs, action_masks=mask, deterministic=True)[0])
+            obs, r, term, trunc, _ = env.step(a)
+            if term:
+                wins += 1
+                lengths.append(k)
+                break
+            if trunc:
+                break
+    return wins / episodes, float(np.mean(lengths)) if lengths else float("nan")
+
+
+def main(cfg: Config) -> dict[str, float]:
+    torch.set_num_threads(cfg.threads)
+    t0 = time.perf_counter()
+    domain = gym.make("InitSet-FourRooms-Task-v0", horizon=cfg.horizon).unwrapped
+    policy = ShortestPath(domain)
+    env = OptionsMDP(
+        domain,
+        policy,
+        max_decisions=cfg.max_decisions,
+        initiation_fn=exact_initiation(cfg.horizon, policy),
+    )
+    env.reset(seed=cfg.seed)
+    before = evaluate(None, env, cfg.eval_episodes)
+    model = MaskablePPO("MlpPolicy", env, n_steps=256, batch_size=64, seed=cfg.seed)
+    model.learn(cfg.steps)
+    after = evaluate(model, env, cfg.eval_episodes)
+    print(f"{'policy over options':24s}{'reaches task':>14s}{'decisions':>11s}")
+    print(f"{'random (masked)':24s}{before[0]:>14.2f}{before[1]:>11.2f}")
+    print(f"{'MaskablePPO':24s}{after[0]:>14.2f}{after[1]:>11.2f}")
+    print(f"{cfg.steps} option decisions of training, {time.perf_counter() - t0:.0f} s")
+    return {"random": before[0], "trained": after[0], "decisions": after[1]}
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--steps", type=int, default=Config.steps)
+    p.add_argument("--seed", type=int, default=Config.seed)
+    p.add_argument("--threads", type=int, default=Config.threads)
+    a = p.parse_args()
+    main(Config(steps=a.steps, seed=a.seed, threads=a.threads))

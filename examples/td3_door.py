@@ -1,0 +1,88 @@
+"""TD3 + HER on robosuite's Door from its 250 grasp start states, with the IVF alongside.
+
+``InitSet-Door-v0``'s option-execution view starts every rollout with the Panda's gripper
+closed on the door handle, in one of 250 arm configurations (round robin), and the ``open``
+option succeeds when the door's hinge reaches 0.3 rad without the fingers letting go. SB3's
+TD3 with HER (the goal is the hinge angle) learns the option policy while ``IVFCallback()``
+learns V(s, g). The example rolls the deterministic policy out once from a spread of start
+states and prints the success rate, the IVF's mean value and their mean absolute error.
+
+robosuite steps at about 180 control steps/s and TD3's updates bring that to ~25/s on a quiet
+core, so the default budget is small: it shows the pipeline and what the IVF reports for the
+policy it gets, not a solved door.
+
+    python examples/td3_door.py                           # 2,000 steps, H = 100
+    python examples/td3_door.py --steps 100000 --horizon 250
+
+Expected output (seed 0, 2 shared CPU cores):
+
+    EXPECTED_OUTPUT_PLACEHOLDER
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3 import TD3, HerReplayBuffer
+
+import gym_options  # noqa: F401  (registers InitSet-*; needs pip install "initsets[robosuite]")
+from sb3_initsets import IVFCallback
+from sb3_initsets.evaluation import start_state_success, start_state_values, value_error
+
+
+@dataclass
+class Config:
+    steps: int = 2_000
+    """Control steps of TD3 training."""
+    horizon: int = 100
+    """Option horizon H in control steps (20 Hz)."""
+    n_eval_states: int = 10
+    """Start states evaluated (spread over the 250)."""
+    learning_starts: int = 300
+    """Steps before TD3 updates (past the end of the first rollouts, as HER needs)."""
+    seed: int = 0
+    """Seed of the model and the env."""
+    threads: int = 1
+    """torch threads."""
+
+
+def main(cfg: Config) -> dict[str, float]:
+    torch.set_num_threads(cfg.threads)
+    t0 = time.perf_counter()
+    env = gym.make("InitSet-Door-v0", horizon=cfg.horizon)
+    model = TD3(
+        "MultiInputPolicy",
+        env,
+        replay_buffer_class=HerReplayBuffer,
+        learning_starts=cfg.learning_starts,
+        batch_size=128,
+        seed=cfg.seed,
+    )
+    ivf = IVFCallback()
+    model.learn(cfg.steps, callback=ivf)
+
+    n_s0 = len(env.unwrapped.start_states)
+    states = np.linspace(0, n_s0 - 1, cfg.n_eval_states).round().astype(int)
+    success = start_state_success(model, env, start_states=states)
+    values = start_state_values(ivf.ivf, env, start_states=states)
+    print(f"{'option':8s}{'MC success':>12s}{'mean V':>9s}{'MAE':>8s}")
+    for o, name in enumerate(env.unwrapped.option_names):
+        err = value_error(values[o], success[o])
+        print(f"{name:8s}{success[o].mean():>12.3f}{values[o].mean():>9.3f}{err:>8.3f}")
+    print(f"{cfg.steps} steps, {ivf.ivf.n_updates} IVF updates, {time.perf_counter() - t0:.0f} s")
+    return {"mae": value_error(values, success), "success": float(success.mean())}
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--steps", type=int, default=Config.steps)
+    p.add_argument("--horizon", type=int, default=Config.horizon)
+    p.add_argument("--seed", type=int, default=Config.seed)
+    p.add_argument("--threads", type=int, default=Config.threads)
+    a = p.parse_args()
+    main(Config(steps=a.steps, horizon=a.horizon, seed=a.seed, threads=a.threads))

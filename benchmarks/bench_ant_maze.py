@@ -3,7 +3,8 @@
 Measures, in one run, over the same random action sequence:
   * steps/s of ``AntMaze_Medium-v5`` (gymnasium-robotics, unwrapped and through ``gym.make``),
     of our domain (unwrapped) and of the full ``gym.make("InitSet-AntMediumMaze-v0")`` stack
-    (domain + OrderEnforcing + OptionExecution); only ``step`` calls are timed;
+    (domain + OptionExecution; OrderEnforcing and the checker until the view settings went
+    through gym.make); only ``step`` calls are timed;
   * a reset to a snapshot (``reset(options={"start_state": snapshot})``, the MuJoCo backend's
     ``mj_setState`` + ``mj_forward``) against a plain reset of the raw env and of ours.
 

@@ -3,7 +3,8 @@
 Measures, in one run and over the same action sequence:
   * steps/s of MiniGrid's own FourRooms env (``MiniGrid-FourRooms-v0``, unwrapped);
   * steps/s of our FourRooms domain (unwrapped) and of the full ``gym.make`` stack
-    (domain + OrderEnforcing + OptionExecution), symbolic and image observations;
+    (domain + OptionExecution; OrderEnforcing and the checker until the view settings went
+    through gym.make), symbolic and image observations;
   * reset to a start state against a plain reset.
 
 Only the ``step`` calls are timed (episode resets of the option view are excluded), so the ratio

@@ -49,7 +49,7 @@ def main() -> None:
     label = f"+ IVFCallback({a.gradient_steps}/{a.train_freq} steps)"
     print(f"{label:<34}{with_cb:>9.2f}{a.steps / with_cb:>10.0f}")
     print(f"IVF updates: {cb.ivf.n_updates}, replay: {cb.ivf.size}")
-    print(f"overhead: {with_cb / base - 1:+.1%}  (target < +30%)")
+    print(f"overhead: {with_cb / base - 1:+.1%}  (target < +25%)")
 
 
 if __name__ == "__main__":

@@ -2,7 +2,11 @@
 
     python examples/accuracy_experiment.py --episodes 10
 
-Expected output: EXPECTED_OUTPUT_PLACEHOLDER
+Expected output: not measured for this script at its default budget (10 episodes x 3
+methods did not fit the shared machine's time before the accuracy experiment's rewrite for
+issue 11, which changes it); the measured table of the same experiment at 20 episodes and 3
+seeds (``initsets main``) is in docs/results.md. It prints one table per method, then the
+comparison (final initiation accuracy and true/predicted set size per method).
 """
 
 from __future__ import annotations

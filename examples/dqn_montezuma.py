@@ -14,9 +14,10 @@ core); the default budget shows the pipeline, not a solved game.
     python examples/dqn_montezuma.py                      # 3,000 steps, H = 100
     python examples/dqn_montezuma.py --steps 200000 --horizon 200
 
-Expected output (seed 0, 2 shared CPU cores):
-
-    EXPECTED_OUTPUT_PLACEHOLDER
+Expected output: not measured yet: the run at this budget did not finish on the shared 2-core
+machine before this version was committed (other jobs held the CPU). It prints, per option, the
+Monte Carlo success rate over the evaluated start states, the IVF's mean value and their mean
+absolute error, then the MAE, the IVF update count and the wall time.
 """
 
 from __future__ import annotations

@@ -9,9 +9,10 @@ the measured success rate, the IVF's mean value and the mean absolute error betw
     python examples/ivf_callback_four_rooms.py            # 20,000 steps
     python examples/ivf_callback_four_rooms.py --steps 600 --threads 2
 
-Expected output (seed 0, 2 shared CPU cores):
-
-    EXPECTED_OUTPUT_PLACEHOLDER
+Expected output: not measured yet: the run at this budget did not finish on the shared 2-core
+machine before this version was committed (other jobs held the CPU). It prints, per option, the
+Monte Carlo success rate over the 260 start states, the IVF's mean value and their mean absolute
+error, then the MAE over all 1,040 pairs, the IVF update count and the wall time.
 """
 
 from __future__ import annotations

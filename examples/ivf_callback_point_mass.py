@@ -11,9 +11,10 @@ error per option.
     python examples/ivf_callback_point_mass.py            # 5,000 steps
     python examples/ivf_callback_point_mass.py --steps 300
 
-Expected output (seed 0, 2 shared CPU cores):
-
-    EXPECTED_OUTPUT_PLACEHOLDER
+Expected output: not measured yet: the run at this budget did not finish on the shared 2-core
+machine before this version was committed (other jobs held the CPU). It prints, per corner
+option, the Monte Carlo success rate over the 25 start states, the IVF's mean value and their
+mean absolute error, then the MAE over all 100 pairs, the IVF update count and the wall time.
 """
 
 from __future__ import annotations

@@ -17,9 +17,11 @@ decisions, for the untrained (random masked) policy and after training.
     python examples/maskable_ppo_options_mdp.py           # 6,000 option decisions
     python examples/maskable_ppo_options_mdp.py --steps 256
 
-Expected output (seed 0, 2 shared CPU cores):
-
-    EXPECTED_OUTPUT_PLACEHOLDER
+Expected output: not measured yet: the run at this budget did not finish on the shared 2-core
+machine before this version was committed (other jobs held the CPU). It prints, for the random
+masked policy and for MaskablePPO, the fraction of episodes that reach the task and the mean
+option decisions; a 256-decision smoke run gave 1.00 / 2.80 (random) and 1.00 / 1.40
+(MaskablePPO), 87 s under heavy load.
 """
 
 from __future__ import annotations

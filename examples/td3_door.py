@@ -14,9 +14,10 @@ policy it gets, not a solved door.
     python examples/td3_door.py                           # 2,000 steps, H = 100
     python examples/td3_door.py --steps 100000 --horizon 250
 
-Expected output (seed 0, 2 shared CPU cores):
-
-    EXPECTED_OUTPUT_PLACEHOLDER
+Expected output: not measured yet: the run at this budget did not finish on the shared 2-core
+machine before this version was committed (other jobs held the CPU). It prints, for the open
+option, the Monte Carlo success rate over the evaluated start states, the IVF's mean value and
+their mean absolute error, then the IVF update count and the wall time.
 """
 
 from __future__ import annotations

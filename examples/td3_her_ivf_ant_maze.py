@@ -14,9 +14,10 @@ pipeline and what the IVF reports for the policy it gets; the paper trains for m
     python examples/td3_her_ivf_ant_maze.py               # 3,000 steps, H = 200
     python examples/td3_her_ivf_ant_maze.py --steps 1000000 --horizon 1000
 
-Expected output (seed 0, 2 shared CPU cores):
-
-    EXPECTED_OUTPUT_PLACEHOLDER
+Expected output: not measured yet: the run at this budget did not finish on the shared 2-core
+machine before this version was committed (other jobs held the CPU). It prints, for reach_goal,
+the Monte Carlo success rate over the 26 cell centres, the IVF's mean value and their mean
+absolute error, then the IVF update count and the wall time.
 """
 
 from __future__ import annotations

@@ -10,9 +10,10 @@ predicts.
     python examples/weighted_vs_binary_four_rooms.py      # 20,000 steps
     python examples/weighted_vs_binary_four_rooms.py --steps 600
 
-Expected output (seed 0, 2 shared CPU cores):
-
-    EXPECTED_OUTPUT_PLACEHOLDER
+Expected output: not measured yet: the run at this budget did not finish on the shared 2-core
+machine before this version was committed (other jobs held the CPU). It prints the true
+initiation set size, then each classifier's accuracy against the Monte Carlo truth and the size
+it predicts, then the rollout count and wall time.
 """
 
 from __future__ import annotations

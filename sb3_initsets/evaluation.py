@@ -52,7 +52,7 @@ def start_state_success(
     start_states: np.ndarray | None = None,
     n_rollouts: int = 1,
     deterministic: bool = True,
-    n_envs: int = 64,
+    n_envs: int = 16,
 ) -> np.ndarray:
     """Fraction of ``n_rollouts`` successful rollouts of ``model`` from each (option, s0).
 

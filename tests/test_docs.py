@@ -79,9 +79,7 @@ def _expected_output(doc: str) -> str:
     return "\n".join(line[4:] for line in m.group(1).splitlines())
 
 
-@pytest.mark.parametrize(
-    "path", sorted((ROOT / "examples").glob("*.py")), ids=lambda p: p.stem
-)
+@pytest.mark.parametrize("path", sorted((ROOT / "examples").glob("*.py")), ids=lambda p: p.stem)
 def test_examples_page_quotes_each_example(path: Path) -> None:
     import ast
 

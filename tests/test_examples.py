@@ -69,12 +69,16 @@ def test_dqn_montezuma() -> None:
 
 def test_td3_door() -> None:
     mod = load("td3_door")
-    _check_ivf_report(mod.main(mod.Config(steps=60, horizon=20, learning_starts=45, n_eval_states=2)))
+    _check_ivf_report(
+        mod.main(mod.Config(steps=60, horizon=20, learning_starts=45, n_eval_states=2))
+    )
 
 
 def test_td3_her_ivf_ant_maze() -> None:
     mod = load("td3_her_ivf_ant_maze")
-    _check_ivf_report(mod.main(mod.Config(steps=60, horizon=20, learning_starts=45, n_eval_states=2)))
+    _check_ivf_report(
+        mod.main(mod.Config(steps=60, horizon=20, learning_starts=45, n_eval_states=2))
+    )
 
 
 def test_accuracy_experiment(tmp_path) -> None:

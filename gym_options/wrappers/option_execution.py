@@ -141,7 +141,9 @@ class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
         g = np.asarray(goal, dtype=np.float32)
         space = self.domain.goal_space
         if g.shape != space.shape:
-            raise ValueError(f"goal has shape {g.shape}, expected {space.shape} (the goal space {space})")
+            raise ValueError(
+                f"goal has shape {g.shape}, expected {space.shape} (the goal space {space})"
+            )
         if not space.contains(g):
             raise ValueError(
                 f"goal {g.tolist()} is outside the goal space {space} "

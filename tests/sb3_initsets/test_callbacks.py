@@ -225,3 +225,15 @@ def test_classifier_predict_proba_takes_option_names(tmp_path):
     msg = "option index 7 is out of range: the env has 4 options (0..3)"
     with pytest.raises(ValueError, match=re.escape(msg)):
         cb.predict_proba(batch, [7, 0])
+
+
+def test_ivf_callback_defaults_and_overrides(tmp_path):
+    from sb3_initsets.callbacks import CALLBACK_IVF_DEFAULTS
+
+    assert CALLBACK_IVF_DEFAULTS == {"gamma": 1.0, "learning_rate": 1e-3, "tau": 0.05}
+    model = _model(DQN, gym.make("InitSet-FourRooms-Symbolic-v0"), tmp_path)
+    default, custom = IVFCallback(), IVFCallback(ivf_kwargs={"gamma": 0.9, "batch_size": 16})
+    model.learn(40, callback=[default, custom])
+    assert (default.ivf.gamma, default.ivf.tau, default.ivf.batch_size) == (1.0, 0.05, 32)
+    assert default.ivf.optimizer.param_groups[0]["lr"] == 1e-3
+    assert (custom.ivf.gamma, custom.ivf.tau, custom.ivf.batch_size) == (0.9, 0.05, 16)

@@ -1,0 +1,58 @@
+"""Write docs/examples.md from the examples' docstrings (their description and expected output).
+
+    python scripts/examples_page.py
+
+tests/test_docs.py checks that the page quotes every example's expected output, so rerun this
+after changing an example's docstring.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).parents[1]
+ORDER = [
+    "ivf_callback_four_rooms",
+    "ivf_callback_point_mass",
+    "weighted_vs_binary_four_rooms",
+    "maskable_ppo_options_mdp",
+    "dqn_montezuma",
+    "td3_door",
+    "td3_her_ivf_ant_maze",
+    "options_for_your_env",
+    "accuracy_experiment",
+]
+HEADER = """# Examples
+
+Each script in `examples/` is one readable file with a `@dataclass` config, run end to end by
+the test suite on a tiny budget (`tests/test_examples.py`). Below: what each shows, how to run
+it, and its expected output at the default budget where it has been measured on the 2 shared
+CPU cores of the development machine (other jobs were running, so wall times are upper bounds;
+where a run has not been measured yet the entry says so and describes what it prints). Every
+example runs torch single-threaded (`--threads N` to change). This page is generated from the
+examples' docstrings by `python scripts/examples_page.py`.
+
+"""
+
+
+def main() -> None:
+    parts = [HEADER]
+    for name in ORDER:
+        path = ROOT / "examples" / f"{name}.py"
+        doc = ast.get_docstring(ast.parse(path.read_text())) or ""
+        title, _, body = doc.partition("\n")
+        parts.append(f"## {title.rstrip('.')}\n\n`examples/{path.name}`\n")
+        for para in body.strip().split("\n\n"):
+            if para.startswith("    "):  # an indented block: commands or output
+                code = "\n".join(line[4:] for line in para.splitlines())
+                lang = "bash" if code.startswith("python ") else "text"
+                parts.append(f"```{lang}\n{code}\n```\n")
+            else:
+                parts.append(para.strip() + "\n")
+        parts.append("")
+    (ROOT / "docs" / "examples.md").write_text("\n".join(parts).rstrip() + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -9,10 +9,12 @@ the measured success rate, the IVF's mean value and the mean absolute error betw
     python examples/ivf_callback_four_rooms.py            # 20,000 steps
     python examples/ivf_callback_four_rooms.py --steps 600 --threads 2
 
-Expected output: not measured yet: the run at this budget did not finish on the shared 2-core
-machine before this version was committed (other jobs held the CPU). It prints, per option, the
-Monte Carlo success rate over the 260 start states, the IVF's mean value and their mean absolute
-error, then the MAE over all 1,040 pairs, the IVF update count and the wall time.
+Expected output: not measured with this script yet (the shared machine was saturated). The
+same DQN configuration and seed with the default IVFCallback (plus a second, bce-loss one; H = 25, 20,000
+steps, 4,402 s wall under heavy load) gave Monte Carlo success 0.019, 0.019, 0.023 and 0.100
+for the four options and an IVF MAE of 0.053 over the 1,040 pairs, but 0.985 on the pairs where
+the policy succeeds: the IVF stays near 0 and does not yet pick out the successful start
+states, so the issue's target is met only trivially at this budget.
 """
 
 from __future__ import annotations

@@ -11,10 +11,18 @@ error per option.
     python examples/ivf_callback_point_mass.py            # 5,000 steps
     python examples/ivf_callback_point_mass.py --steps 300
 
-Expected output: not measured yet: the run at this budget did not finish on the shared 2-core
-machine before this version was committed (other jobs held the CPU). It prints, per corner
-option, the Monte Carlo success rate over the 25 start states, the IVF's mean value and their
-mean absolute error, then the MAE over all 100 pairs, the IVF update count and the wall time.
+Expected output (seed 0, 2 shared CPU cores, heavily loaded: 4,981 s wall):
+
+    option      MC success   mean V     MAE
+    corner_0         0.400    0.302   0.388
+    corner_1         0.520    0.273   0.431
+    corner_2         0.160    0.294   0.353
+    corner_3         0.040    0.322   0.320
+    MAE over 100 (option, start state) pairs: 0.373
+    5000 steps, 624 IVF updates, 4981 s
+
+At this budget the IVF (624 updates) has left its initial 0.5 but does not yet tell the
+reachable start states from the others: the issue's target (MAE < 0.1) is not met here.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 JOBS ?= 2
 
-.PHONY: venv run test test-slow lint format bench mutate
+.PHONY: venv run test test-slow lint format bench mutate docs
 
 venv:
 	@bash scripts/bootstrap.sh
@@ -33,3 +33,6 @@ bench: venv
 MUTANTS ?=
 mutate: venv
 	nice -n 15 $(PY) scripts/mutate.py --jobs $(JOBS) $(MUTANTS)
+
+docs: venv  # the docs site, built strictly into site/ (open site/index.html)
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict

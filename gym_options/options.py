@@ -42,7 +42,7 @@ class Option:
             state the option starts from (read it with ``domain.observation()`` or
             ``domain.achieved_goal()``).
 
-    Example:
+    Examples:
         >>> import numpy as np
         >>> o = Option("reach_corner", goal=np.array([1.0, 1.0]), horizon=20)
         >>> o.sample_goal(np.random.default_rng(0))

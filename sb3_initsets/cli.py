@@ -6,12 +6,16 @@ initsets sweep accuracy --methods binary weighted --seeds 0 1 2 --out runs/sweep
 initsets main            # the README's main job: binary vs weighted vs gvf on FourRooms
 initsets demo            # ground truth: BFS and random controllers from every start state
 initsets manipulation --task door --method weighted --steps 15000 --seed 0 --out runs/door-w0
+initsets dsc --env InitSet-PointMediumMaze-v0 --method weighted --episodes 100 --seed 0 --out runs/dsc
 initsets convert FILE --trust   # rewrite a pickle file of an earlier release without pickle
+initsets --version
 
 Errors print ``initsets: error: ...`` and exit with status 2 (``--debug`` shows the traceback);
 Ctrl-C exits with status 130 after the last complete checkpoint, and rerunning the same
 command resumes from it.
-initsets dsc --env InitSet-PointMediumMaze-v0 --method weighted --episodes 100 --seed 0 --out runs/dsc
+
+Every command runs torch single-threaded unless ``--threads N`` says otherwise (small networks
+run several times faster on one thread than on torch's default pool; see README "Threads").
 """
 
 from __future__ import annotations
@@ -79,6 +83,7 @@ def _config(args: argparse.Namespace, method: str, seed: int):
         kw["agent"] = args.agent
     if getattr(args, "videos", None):
         kw["video_episodes"] = list(args.videos)
+    kw["torch_threads"] = getattr(args, "threads", 1)  # run_accuracy sets it (global --threads)
     return AccuracyConfig(method=method, seed=seed, **kw)
 
 
@@ -162,6 +167,7 @@ def _manipulation(args: argparse.Namespace) -> int:
     from sb3_initsets.experiments.manipulation import ManipulationConfig, run_manipulation
 
     overrides = {"task": args.task, "method": args.method, "steps": args.steps, "seed": args.seed}
+    overrides["torch_threads"] = args.threads  # run_manipulation sets it (global --threads)
     if args.bonus is not None:
         overrides["bonus"] = args.bonus
     if args.eval_every is not None:
@@ -401,6 +407,7 @@ def _dsc(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         resume=not args.no_resume,
         checkpoint_every=args.checkpoint_every,
+        torch_threads=args.threads,
     )
     ev = [r for r in dsc.history if r["kind"] == "eval"]
     last = ", ".join(str(int(r["success"])) for r in ev[-5:])
@@ -539,13 +546,40 @@ def build_parser() -> argparse.ArgumentParser:
     )
     conv.set_defaults(func=_convert)
     _add_dsc_parser(sub)
+
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    threads_help = "torch threads (default 1: small networks run fastest single-threaded)"
+    p.add_argument("--threads", type=_int_at_least(1), default=1, help=threads_help)
+    _add_threads_everywhere(sub, threads_help)
     return p
+
+
+def _add_threads_everywhere(sub: argparse._SubParsersAction, help_: str) -> None:
+    """``--threads`` also after any (nested) command; SUPPRESS keeps the top-level value."""
+    for sp in sub.choices.values():
+        sp.add_argument("--threads", type=_int_at_least(1), default=argparse.SUPPRESS, help=help_)
+        for action in sp._actions:
+            if isinstance(action, argparse._SubParsersAction):  # initsets sweep <experiment>
+                _add_threads_everywhere(action, help_)
+
+
+def _version() -> str:
+    from gym_options import __version__
+
+    return __version__
+
+
+def _set_threads(n: int) -> None:
+    import torch
+
+    torch.set_num_threads(n)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command; errors print ``initsets: error: ...`` and return 2 (130 on Ctrl-C)."""
     args = build_parser().parse_args(argv)
     try:
+        _set_threads(args.threads)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         if args.debug:

@@ -127,7 +127,7 @@ OBS_BOUND = 1e4
 def to_paper_frame(xy: np.ndarray) -> np.ndarray:
     """Map gymnasium-robotics (MuJoCo) x, y to the paper's frame; vectorised over leading axes.
 
-    Example:
+    Examples:
         >>> to_paper_frame([[-10.0, 10.0], [10.0, -10.0]])  # the start and goal cell centres
         array([[ 0.,  0.],
                [20., 20.]])
@@ -263,7 +263,7 @@ class AntMediumMazeEnv(gym.Env, OptionsDomain):
         width, height: rendered frame size.
         camera_name: ``"top"`` (the whole maze from above) or ``"follow"`` (tracks the torso).
 
-    Example:
+    Examples:
         >>> import gymnasium as gym, gym_options
         >>> env = gym.make("InitSet-AntMediumMaze-v0")
         >>> obs, info = env.reset(seed=0, options={"option": "reach_goal"})

@@ -266,7 +266,7 @@ def run_manipulation(
         asdict(cfg),
         kind="manipulation",
         resume=resume,
-        extendable=("steps", "checkpoint_every"),
+        extendable=("steps", "checkpoint_every", "torch_threads"),
         resume_hint="--no-resume (resume=False)",
         out_hint="another --out",
     )

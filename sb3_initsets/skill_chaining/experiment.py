@@ -82,6 +82,7 @@ def run_dsc(
     progress: bool = True,
     resume: bool = True,
     checkpoint_every: int = 10,
+    torch_threads: int = 1,
 ) -> RobustDSC:
     """Run robust DSC for ``episodes`` training episodes (warm-up included) into ``out``.
 
@@ -113,7 +114,7 @@ def run_dsc(
         out_hint="another --out",
     )
     out = run.path
-    th.set_num_threads(1)
+    th.set_num_threads(torch_threads)  # 1 is fastest for these small nets
     dsc = make_dsc(env_id, cfg, seed)
     rows: list[dict[str, Any]] = []
     if run.resume_step() is not None:

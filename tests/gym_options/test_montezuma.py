@@ -183,8 +183,11 @@ def test_bad_indices_raise_clear_errors(env: gym.Env) -> None:
         ):
             env.reset(options={"option": 0, "start_state": bad})
     env.reset(options={"option": 0, "start_state": 0})
+    msg = "action 18 is not in the action space Discrete(18): expected an int in 0..17"
+    with pytest.raises(ValueError, match=re.escape(msg)):
+        env.step(18)  # the view checks actions first
     with pytest.raises(ValueError, match=re.escape("action 18 is outside Discrete(18)")):
-        env.step(18)
+        env.unwrapped.step(18)  # the domain too, for direct users
     with pytest.raises(
         ValueError, match=re.escape("repeat_action_probability must be in [0, 1], got 1.5")
     ):

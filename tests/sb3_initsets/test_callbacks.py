@@ -69,9 +69,10 @@ def test_ivf_callback_learns_and_logs(algo, env_id, kw, tmp_path):
     assert v.shape == (5,) and np.all((v >= 0) & (v <= 1))
 
 
-def test_stored_transitions_match_the_env(tmp_path):
+@pytest.mark.parametrize("horizon_is_failure", [True, False])
+def test_stored_transitions_match_the_env(horizon_is_failure, tmp_path):
     model = _model(DQN, gym.make("InitSet-FourRooms-Symbolic-v0"), tmp_path, learning_starts=1000)
-    cb = IVFCallback()
+    cb = IVFCallback(horizon_is_failure=horizon_is_failure)
     model.learn(200, callback=cb)
     rb, ivf = model.replay_buffer, cb.ivf
     np.testing.assert_array_equal(
@@ -83,11 +84,14 @@ def test_stored_transitions_match_the_env(tmp_path):
     np.testing.assert_array_equal(ivf._goal[:200], rb.observations["desired_goal"][:200, 0])
     np.testing.assert_array_equal(ivf._action[:200], rb.actions[:200, 0, 0])
     timeouts = rb.timeouts[:200, 0].astype(bool)
-    np.testing.assert_array_equal(ivf._done[:200], rb.dones[:200, 0] * ~timeouts)
+    # H = 50 cut-offs end the rollout as a failure (done 1, the default: V is the probability
+    # of success within H) or bootstrap (done 0)
+    expected_done = rb.dones[:200, 0] * (1 if horizon_is_failure else ~timeouts)
+    np.testing.assert_array_equal(ivf._done[:200], expected_done)
     np.testing.assert_array_equal(
         ivf._cumulant[:200], rb.rewards[:200, 0]
     )  # reward == success here
-    assert timeouts.sum() >= 3  # H = 50 cut-offs bootstrap (done 0)
+    assert timeouts.sum() >= 3
 
 
 @pytest.mark.parametrize("weighted", [True, False])
@@ -224,3 +228,36 @@ def test_callbacks_follow_options_added_at_run_time(tmp_path):
     c = clf_cb.classifiers[4]
     assert c.n_positive + c.n_negative > 0  # rollouts of the new option reached its classifier
     assert clf_cb.classifiers[0].reweight == c.reweight == "negatives"
+    obs = {k: v[None] for k, v in env.reset(options={"option": 4})[0].items()}
+    np.testing.assert_array_equal(
+        clf_cb.predict_proba(obs, ["centre"]), clf_cb.predict_proba(obs, [4])
+    )
+
+
+def test_classifier_predict_proba_takes_option_names(tmp_path):
+    env = gym.make("InitSet-FourRooms-Symbolic-v0")
+    model = _model(DQN, env, tmp_path)
+    cb = InitiationClassifierCallback(weighted=False)
+    model.learn(100, callback=cb)
+    obs, _ = env.reset(options={"option": 1, "start_state": 0})
+    batch = {k: v[None].repeat(2, 0) for k, v in obs.items()}
+    np.testing.assert_array_equal(
+        cb.predict_proba(batch, ["top_right", "bottom_left"]), cb.predict_proba(batch, [1, 2])
+    )
+    with pytest.raises(ValueError, match=re.escape("Unknown option 'top_rigth'; options are")):
+        cb.predict_proba(batch, ["top_rigth", 0])
+    msg = "option index 7 is out of range: the env has 4 options (0..3)"
+    with pytest.raises(ValueError, match=re.escape(msg)):
+        cb.predict_proba(batch, [7, 0])
+
+
+def test_ivf_callback_defaults_and_overrides(tmp_path):
+    from sb3_initsets.callbacks import CALLBACK_IVF_DEFAULTS
+
+    assert CALLBACK_IVF_DEFAULTS == {"gamma": 1.0, "learning_rate": 1e-3, "tau": 0.05}
+    model = _model(DQN, gym.make("InitSet-FourRooms-Symbolic-v0"), tmp_path)
+    default, custom = IVFCallback(), IVFCallback(ivf_kwargs={"gamma": 0.9, "batch_size": 16})
+    model.learn(40, callback=[default, custom])
+    assert (default.ivf.gamma, default.ivf.tau, default.ivf.batch_size) == (1.0, 0.05, 32)
+    assert default.ivf.optimizer.param_groups[0]["lr"] == 1e-3
+    assert (custom.ivf.gamma, custom.ivf.tau, custom.ivf.batch_size) == (0.9, 0.05, 16)

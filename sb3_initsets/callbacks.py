@@ -44,7 +44,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from gym_options.errors import suggest
 from sb3_initsets.common.serialization import load, save
 from sb3_initsets.learners.classifiers import InitiationClassifier
-from sb3_initsets.learners.ivf import IVF
+from sb3_initsets.learners.ivf import IVF, TIME_LEFT_KEY
 
 __all__ = [
     "IVFCallback",
@@ -155,7 +155,7 @@ class _OptionCallback(BaseCallback):
     def greedy_policy(self, obs: dict[str, np.ndarray], goal: np.ndarray) -> th.Tensor:
         """The model's deterministic action at states ``obs`` pursuing ``goal`` (batched)."""
         pol = self.model.policy
-        d = {k: th.as_tensor(v, device=pol.device) for k, v in obs.items()}
+        d = {k: th.as_tensor(obs[k], device=pol.device) for k in self.state_keys}  # not time_left
         d["desired_goal"] = th.as_tensor(goal, device=pol.device)
         with th.no_grad():
             return pol._predict(d, deterministic=True)
@@ -176,6 +176,13 @@ class IVFCallback(_OptionCallback):
         (done, target 0), so V(s, g) is the probability of success within the horizon, what
         rolling the policy out from s measures; False bootstraps through cut-offs (the value
         of the policy without a time limit).
+    :param time_aware: give the IVF the fraction of the horizon left (``info["steps_left"] /
+        info["horizon"]``, under :data:`~sb3_initsets.learners.ivf.TIME_LEFT_KEY`) as a state
+        input (default: when ``horizon_is_failure``). Without it, "success within the horizon"
+        is not a function of the state: the same state counts as a failure when a rollout
+        reaches it with no steps left, which pulls V down everywhere (docs/learners.md has the
+        measurements). ``ivf.value(s, g)`` without the key reads the full horizon, i.e. the
+        success probability of the option started at s.
     :param learning_starts: first update once the IVF replay holds this many transitions
         (default: the IVF batch size).
     :param bootstrap: ``"policy"`` bootstraps with the model's greedy action at s' (evaluates
@@ -199,6 +206,7 @@ class IVFCallback(_OptionCallback):
         learning_starts: int | None = None,
         bootstrap: str = "policy",
         horizon_is_failure: bool = True,
+        time_aware: bool | None = None,
         save_path: str | os.PathLike | None = None,
         resume: bool = True,
         verbose: int = 0,
@@ -217,6 +225,7 @@ class IVFCallback(_OptionCallback):
         self.learning_starts = learning_starts
         self.bootstrap = bootstrap
         self.horizon_is_failure = bool(horizon_is_failure)
+        self.time_aware = self.horizon_is_failure if time_aware is None else bool(time_aware)
         self.save_path = None if save_path is None else os.fspath(save_path)
         self.resume = resume
         self._n_success = 0
@@ -227,16 +236,20 @@ class IVFCallback(_OptionCallback):
         action_space = _ivf_action_space(self.model.action_space)
         if self.ivf is None and self.save_path and self.resume and os.path.exists(self.save_path):
             self.ivf = IVF.load(self.save_path, device=self.model.device)
+        ivf_space = self.state_space
+        if self.time_aware:
+            time_left = spaces.Box(0.0, 1.0, (1,), np.float32)
+            ivf_space = spaces.Dict({**self.state_space.spaces, TIME_LEFT_KEY: time_left})
         if self.ivf is None:
             self.ivf = IVF(
-                self.state_space,
+                ivf_space,
                 self.goal_space,
                 action_space,
                 device=self.model.device,
                 **{**CALLBACK_IVF_DEFAULTS, **self.ivf_kwargs},
             )
         for name, mine, theirs in (
-            ("observation_space", self.ivf.observation_space, self.state_space),
+            ("observation_space", self.ivf.observation_space, ivf_space),
             ("goal_space", self.ivf.goal_space, self.goal_space),
             ("action_space", self.ivf.action_space, action_space),
         ):
@@ -271,7 +284,10 @@ class IVFCallback(_OptionCallback):
         trunc = np.fromiter((info.get("TimeLimit.truncated", False) for info in infos), bool, n)
         actions = self.locals.get("buffer_actions", self.locals.get("actions"))
         done = dones if self.horizon_is_failure else dones & ~trunc
-        self.ivf.add({k: last[k] for k in keys}, last["desired_goal"], actions, nxt, c, done)
+        obs = {k: last[k] for k in keys}
+        if self.time_aware:
+            obs[TIME_LEFT_KEY], nxt[TIME_LEFT_KEY] = self._time_left(infos)
+        self.ivf.add(obs, last["desired_goal"], actions, nxt, c, done)
         if dones.any():
             self._n_episodes += int(dones.sum())
             self._n_success += int(c[dones].sum())
@@ -287,6 +303,19 @@ class IVFCallback(_OptionCallback):
                     "initiation/rollout_success_rate", self._n_success / self._n_episodes
                 )
         return True
+
+    def _time_left(self, infos: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray]:
+        """Fractions of the horizon left at s and at s' (``[N, 1]``), from the step's infos."""
+        try:
+            left = np.array([info["steps_left"] for info in infos], np.float32)
+            horizon = np.array([info["horizon"] for info in infos], np.float32)
+        except KeyError:
+            raise KeyError(
+                "IVFCallback(time_aware=True) needs info['steps_left'] and info['horizon'] "
+                "(the OptionExecution view reports them); pass time_aware=False for an env "
+                "without them"
+            ) from None
+        return ((left + 1.0) / horizon)[:, None], (left / horizon)[:, None]
 
     def _on_training_end(self) -> None:
         if self.save_path:

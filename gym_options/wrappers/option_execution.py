@@ -31,8 +31,9 @@ class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
       (e.g. a lost life, reward 0.0); with ``reward_type="negative"`` the rewards are 0.0 on
       success and -1.0 on every other step (the -1/0 task reward of the paper's Ant Maze);
     - ``truncated`` after the option's horizon H (failure);
-    - ``info`` carries ``option``, ``start_state``, ``is_success`` and the domain's
-      ``task_reward``.
+    - ``info`` carries ``option``, ``start_state``, ``is_success``, the domain's
+      ``task_reward``, the rollout's ``horizon`` H and ``steps_left`` (H minus the steps taken:
+      a time-aware IVF reads the fraction of the horizon left from these two).
 
     ``compute_reward(achieved_goal, desired_goal, info)`` is vectorised, so SB3's
     HerReplayBuffer relabels with it.
@@ -130,6 +131,7 @@ class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
         self._t = 0
         info["option"] = o
         info["is_success"] = False
+        info["horizon"], info["steps_left"] = self._horizon, self._horizon
         obs_dict = {
             "observation": obs,
             "achieved_goal": d.achieved_goal(),
@@ -178,6 +180,7 @@ class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
         info["option"] = self.option
         info["start_state"] = self.start_state
         info["is_success"] = success
+        info["horizon"], info["steps_left"] = self._horizon, self._horizon - self._t
         obs_dict = {
             "observation": obs,
             "achieved_goal": d.achieved_goal(),

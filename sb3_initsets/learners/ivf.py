@@ -38,7 +38,12 @@ from sb3_initsets.common.serialization import load, save
 from sb3_initsets.common.sum_tree import SumTree
 from sb3_initsets.learners.networks import SINGLE, GoalValueNet, as_obs_dict, obs_keys
 
-__all__ = ["IVF", "OptionPolicyFn"]
+__all__ = ["IVF", "OptionPolicyFn", "TIME_LEFT_KEY"]
+
+#: Observation key of a time-aware IVF: the fraction of the option's horizon left, ``[N, 1]`` in
+#: [0, 1]. With it V(s, g, time left) is Markov for horizon-limited options (a state near the
+#: end of a rollout is not a worse state); ``value`` without it reads the full horizon (1.0).
+TIME_LEFT_KEY = "time_left"
 
 #: ``(obs, goal) -> actions`` on numpy batches; obs is an array, or a dict for Dict spaces.
 OptionPolicyFn = Callable[[Any, np.ndarray], Any]
@@ -430,13 +435,18 @@ class IVF:
         """V(s, g) in [0, 1] for a batch, shape ``[N]`` (float32).
 
         Discrete: ``Q(s, g, a)`` at ``actions`` if given, else at ``policy(s, g)`` (argument or
-        ``self.policy``), else ``max_a Q(s, g, a)``. Continuous: ``min(Q1, Q2)`` at ``actions``
+        ``self.policy``), else ``max_a Q(s, g, a)``. A time-aware IVF (``TIME_LEFT_KEY`` in its
+        observation space) given dict states without that key reads them at the full horizon. Continuous: ``min(Q1, Q2)`` at ``actions``
         or ``policy(s, g)`` (one of them is required). ``target=True`` uses the target network.
 
         Raises:
             ValueError: on a goal or observation of the wrong shape, or a continuous IVF
                 without actions or policy.
         """
+        if TIME_LEFT_KEY in self.space_by_key and isinstance(obs, Mapping):
+            if TIME_LEFT_KEY not in obs:  # "if the option started at s": the whole horizon
+                n0 = len(np.asarray(next(v for k, v in obs.items() if k in self.space_by_key)))
+                obs = {**obs, TIME_LEFT_KEY: np.ones((n0, 1), np.float32)}
         o = self._check_obs("obs", obs, None)
         n = next(iter(o.values())).shape[0]
         g = self._check_goals(goal, n)

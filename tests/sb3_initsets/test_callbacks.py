@@ -261,3 +261,30 @@ def test_ivf_callback_defaults_and_overrides(tmp_path):
     assert (default.ivf.gamma, default.ivf.tau, default.ivf.batch_size) == (1.0, 0.05, 32)
     assert default.ivf.optimizer.param_groups[0]["lr"] == 1e-3
     assert (custom.ivf.gamma, custom.ivf.tau, custom.ivf.batch_size) == (0.9, 0.05, 16)
+
+
+def test_time_aware_ivf_sees_the_horizon_left(tmp_path):
+    from sb3_initsets.learners.ivf import TIME_LEFT_KEY
+
+    env = gym.make("InitSet-FourRooms-Symbolic-v0", horizon=5)
+    model = _model(DQN, env, tmp_path)
+    aware, plain = IVFCallback(), IVFCallback(time_aware=False)
+    model.learn(40, callback=[aware, plain])
+    assert TIME_LEFT_KEY not in plain.ivf.observation_space.spaces
+    ivf = aware.ivf
+    assert ivf.observation_space[TIME_LEFT_KEY] == spaces.Box(0.0, 1.0, (1,), np.float32)
+    left = ivf._obs[TIME_LEFT_KEY][: ivf.size, 0]
+    left_next = ivf._next_obs[TIME_LEFT_KEY][: ivf.size, 0]
+    np.testing.assert_allclose(left - left_next, 0.2, atol=1e-6)  # one step of five
+    done = ivf._done[: ivf.size] > 0
+    starts = np.r_[0, np.flatnonzero(done[:-1]) + 1]
+    np.testing.assert_allclose(left[starts], 1.0)  # every rollout starts with the whole horizon
+    cut = done & (ivf._cumulant[: ivf.size] == 0)
+    assert cut.any() and np.allclose(left_next[cut], 0.0)  # cut-offs: nothing left
+    obs, _ = env.reset(options={"option": 0, "start_state": 3})
+    state = {k: obs[k][None] for k in ("observation", "achieved_goal")}
+    full = {**state, TIME_LEFT_KEY: np.ones((1, 1), np.float32)}
+    goal = obs["desired_goal"][None]
+    np.testing.assert_array_equal(ivf.value(state, goal), ivf.value(full, goal))  # s0 reading
+    with pytest.raises(KeyError, match=re.escape("pass time_aware=False")):
+        aware._time_left([{"is_success": False, "option": 0}])

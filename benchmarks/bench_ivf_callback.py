@@ -3,7 +3,9 @@
 Usage:
     python benchmarks/bench_ivf_callback.py [--steps 5000] [--threads 1] [--train-freq 32] [--gradient-steps 4]
 
-Prints a table; the figure to quote is the overhead ratio. ``--threads 1`` is the default
+Prints a table; the figure to quote is the overhead ratio. The plain and the callback runs
+alternate (``--repeats`` pairs) and the ratio is of their medians, so a load change on a shared
+machine hits both sides. ``--threads 1`` is the default
 because on a loaded 2-core machine torch's 2-thread OpenMP pool makes tiny reductions
 (``Tensor.max(dim)``, which SB3's DQN.train calls) about 1000x slower; that would inflate the
 baseline and flatter the overhead.
@@ -15,6 +17,7 @@ import argparse
 import time
 
 import gymnasium as gym
+import numpy as np
 import torch
 from stable_baselines3 import DQN
 
@@ -37,19 +40,27 @@ def main() -> None:
     p.add_argument("--train-freq", type=int, default=32, help="IVFCallback(train_freq=...)")
     p.add_argument("--gradient-steps", type=int, default=4, help="IVFCallback(gradient_steps=...)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--repeats", type=int, default=3, help="alternating pairs of runs")
     a = p.parse_args()
     torch.set_num_threads(a.threads)
     run(300, None, a.seed)  # warm-up (imports, first-call allocations)
-    base = run(a.steps, None, a.seed)
-    cb = IVFCallback(train_freq=a.train_freq, gradient_steps=a.gradient_steps)
-    with_cb = run(a.steps, cb, a.seed)
-    print(f"DQN on InitSet-FourRooms-Symbolic-v0, {a.steps} steps, torch threads {a.threads}")
+    bases, withs = [], []
+    for _ in range(a.repeats):
+        bases.append(run(a.steps, None, a.seed))
+        cb = IVFCallback(train_freq=a.train_freq, gradient_steps=a.gradient_steps)
+        withs.append(run(a.steps, cb, a.seed))
+    base, with_cb = float(np.median(bases)), float(np.median(withs))
+    print(
+        f"DQN on InitSet-FourRooms-Symbolic-v0, {a.steps} steps, torch threads {a.threads}, "
+        f"median of {a.repeats} alternating runs each"
+    )
     print(f"{'run':<34}{'wall s':>9}{'steps/s':>10}")
     print(f"{'DQN.learn':<34}{base:>9.2f}{a.steps / base:>10.0f}")
     label = f"+ IVFCallback({a.gradient_steps}/{a.train_freq} steps)"
     print(f"{label:<34}{with_cb:>9.2f}{a.steps / with_cb:>10.0f}")
     print(f"IVF updates: {cb.ivf.n_updates}, replay: {cb.ivf.size}")
-    print(f"overhead: {with_cb / base - 1:+.1%}  (target < +25%)")
+    pairs = ", ".join(f"{w / b - 1:+.0%}" for b, w in zip(bases, withs))
+    print(f"overhead: {with_cb / base - 1:+.1%}  (target < +25%; per pair: {pairs})")
 
 
 if __name__ == "__main__":

@@ -17,6 +17,14 @@ The policies are scripted, so the outcome is known before you watch:
 
 Needs ``initsets[video]`` (in ``all``) and, for the MuJoCo domains, EGL or OSMesa (the README's
 commands install OSMesa on Debian as root).
+
+Expected output (``--domains four_rooms montezuma``, 68 s on the 2 shared cores, heavily
+loaded; the MuJoCo domains print the same kind of lines):
+
+    four_rooms: top_left from s0=20: 4 steps -> runs/videos/four_rooms/four_rooms-s20-top_left-success.mp4
+    four_rooms: top_left from s0=259: 50 steps -> runs/videos/four_rooms/four_rooms-s259-top_left-failure.mp4
+    montezuma: get_key from s0=28: 8 steps -> runs/videos/montezuma/montezuma-s28-get_key-success.mp4
+    montezuma: get_key from s0=28: 200 steps -> runs/videos/montezuma/montezuma-s28-get_key-failure.mp4
 """
 
 from __future__ import annotations

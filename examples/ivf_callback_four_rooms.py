@@ -9,12 +9,16 @@ the measured success rate, the IVF's mean value and the mean absolute error betw
     python examples/ivf_callback_four_rooms.py            # 20,000 steps
     python examples/ivf_callback_four_rooms.py --steps 600 --threads 2
 
-Expected output: not measured with this script yet (the shared machine was saturated). The
-same DQN configuration and seed with the default IVFCallback (plus a second, bce-loss one; H = 25, 20,000
-steps, 4,402 s wall under heavy load) gave Monte Carlo success 0.019, 0.019, 0.023 and 0.100
-for the four options and an IVF MAE of 0.053 over the 1,040 pairs, but 0.985 on the pairs where
-the policy succeeds: the IVF stays near 0 and does not yet pick out the successful start
-states, so the issue's target is met only trivially at this budget.
+Expected output: not measured with this script at its default budget yet (the shared machine
+was saturated; the run below took 4,402 s). It prints one line per option (MC success, mean V,
+MAE), the MAE over the 1,040 pairs, the MAE on the successful and on the failed pairs, and the
+steps, IVF updates and seconds. The same DQN configuration and seed with the *previous*
+default IVFCallback (no time input; H = 25, 20,000 steps) gave Monte Carlo success 0.019,
+0.019, 0.023 and 0.100 for the four options and an IVF MAE of 0.053 over the 1,040 pairs, but
+0.985 on the pairs where the policy succeeds: the IVF stayed near 0. Part of that is the
+missing time input (docs/learners.md, "Why V did not track Monte Carlo success"), part is
+that the policy succeeds from so few start states in this budget; the issue's target is met
+only trivially here.
 """
 
 from __future__ import annotations
@@ -74,6 +78,11 @@ def main(cfg: Config) -> dict[str, float]:
         print(f"{name:14s}{success[o].mean():>12.3f}{values[o].mean():>9.3f}{err:>8.3f}")
     mae = value_error(values, success)
     print(f"MAE over {success.size} (option, start state) pairs: {mae:.3f}")
+    # a constant 0 scores well when success is rare: the error on each outcome tells more
+    err = np.abs(values - success)
+    for label, mask in (("successful", success > 0.5), ("failed", success <= 0.5)):
+        if mask.any():
+            print(f"  on the {mask.sum()} {label} pairs: {err[mask].mean():.3f}")
     print(f"{cfg.steps} steps, {ivf.ivf.n_updates} IVF updates, {time.perf_counter() - t0:.0f} s")
     return {"mae": mae, "success": float(success.mean()), "value": float(np.mean(values))}
 

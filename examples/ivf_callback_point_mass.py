@@ -11,7 +11,11 @@ error per option.
     python examples/ivf_callback_point_mass.py            # 5,000 steps
     python examples/ivf_callback_point_mass.py --steps 300
 
-Expected output (seed 0, 2 shared CPU cores, heavily loaded: 4,981 s wall):
+The block below was measured with the *previous* default IVFCallback (no time input) and
+before the two per-outcome lines were added; the current defaults have not been measured at
+this budget yet.
+
+Expected output (seed 0, 2 shared CPU cores, heavily loaded, 4,981 s wall):
 
     option      MC success   mean V     MAE
     corner_0         0.400    0.302   0.388
@@ -22,7 +26,10 @@ Expected output (seed 0, 2 shared CPU cores, heavily loaded: 4,981 s wall):
     5000 steps, 624 IVF updates, 4981 s
 
 At this budget the IVF (624 updates) has left its initial 0.5 but does not yet tell the
-reachable start states from the others: the issue's target (MAE < 0.1) is not met here.
+reachable start states from the others: the issue's target (MAE < 0.1) is not met here. At
+3,000 steps with the current defaults `scripts/ivf_diagnose.py` measured 0.368 (0.396 without
+the time input), 0.212 with ``IVFCallback(train_freq=8, ivf_kwargs={"loss": "bce"})``
+(docs/learners.md).
 """
 
 from __future__ import annotations
@@ -78,6 +85,11 @@ def main(cfg: Config) -> dict[str, float]:
         print(f"{name:10s}{success[o].mean():>12.3f}{values[o].mean():>9.3f}{err:>8.3f}")
     mae = value_error(values, success)
     print(f"MAE over {success.size} (option, start state) pairs: {mae:.3f}")
+    # a constant 0 scores well when success is rare: the error on each outcome tells more
+    err = np.abs(values - success)
+    for label, mask in (("successful", success > 0.5), ("failed", success <= 0.5)):
+        if mask.any():
+            print(f"  on the {mask.sum()} {label} pairs: {err[mask].mean():.3f}")
     print(f"{cfg.steps} steps, {ivf.ivf.n_updates} IVF updates, {time.perf_counter() - t0:.0f} s")
     return {"mae": mae, "success": float(success.mean()), "value": float(np.mean(values))}
 

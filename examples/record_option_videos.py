@@ -18,8 +18,9 @@ The policies are scripted, so the outcome is known before you watch:
 Needs ``initsets[video]`` (in ``all``) and, for the MuJoCo domains, EGL or OSMesa (the README's
 commands install OSMesa on Debian as root).
 
-Expected output (``--domains four_rooms montezuma``, 68 s on the 2 shared cores, heavily
-loaded; the MuJoCo domains print the same kind of lines):
+The MuJoCo domains print the same kind of lines as the two measured here.
+
+Expected output (``--domains four_rooms montezuma``, 68 s on 2 loaded shared cores):
 
     four_rooms: top_left from s0=20: 4 steps -> runs/videos/four_rooms/four_rooms-s20-top_left-success.mp4
     four_rooms: top_left from s0=259: 50 steps -> runs/videos/four_rooms/four_rooms-s259-top_left-failure.mp4

@@ -178,7 +178,8 @@ class IVFCallback(_OptionCallback):
         of the policy without a time limit).
     :param time_aware: give the IVF the fraction of the horizon left (``info["steps_left"] /
         info["horizon"]``, under :data:`~sb3_initsets.learners.ivf.TIME_LEFT_KEY`) as a state
-        input (default: when ``horizon_is_failure``). Without it, "success within the horizon"
+        input (default: when ``horizon_is_failure``, or, for a given or loaded IVF, when its
+        observation space has that key). Without it, "success within the horizon"
         is not a function of the state: the same state counts as a failure when a rollout
         reaches it with no steps left, which pulls V down everywhere (docs/learners.md has the
         measurements). ``ivf.value(s, g)`` without the key reads the full horizon, i.e. the
@@ -225,6 +226,7 @@ class IVFCallback(_OptionCallback):
         self.learning_starts = learning_starts
         self.bootstrap = bootstrap
         self.horizon_is_failure = bool(horizon_is_failure)
+        self._time_aware_arg = time_aware
         self.time_aware = self.horizon_is_failure if time_aware is None else bool(time_aware)
         self.save_path = None if save_path is None else os.fspath(save_path)
         self.resume = resume
@@ -236,6 +238,8 @@ class IVFCallback(_OptionCallback):
         action_space = _ivf_action_space(self.model.action_space)
         if self.ivf is None and self.save_path and self.resume and os.path.exists(self.save_path):
             self.ivf = IVF.load(self.save_path, device=self.model.device)
+        if self.ivf is not None and self._time_aware_arg is None:  # an IVF given or loaded
+            self.time_aware = TIME_LEFT_KEY in self.ivf.space_by_key
         ivf_space = self.state_space
         if self.time_aware:
             time_left = spaces.Box(0.0, 1.0, (1,), np.float32)

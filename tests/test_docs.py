@@ -29,6 +29,8 @@ TINY: dict[str, list[tuple[str, str]]] = {
         )
     ],
     "skill_chaining.md": [("dsc.learn(50)", "dsc.learn(2)")],
+    # 40 steps: no episode ends, so the start selector (refit per episode) stays cheap
+    "manipulation-experiment.md": [("model.learn(15_000,", "model.learn(40,")],
 }
 #: page -> {block index: why it is not run}. Every other Python block of the docs runs.
 NOT_RUN: dict[str, dict[int, str]] = {

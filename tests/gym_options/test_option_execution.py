@@ -30,7 +30,13 @@ def test_round_robin_covers_every_pair_in_order(env: gym.Env) -> None:
 
 def test_explicit_reset_options_and_info(env: gym.Env) -> None:
     obs, info = env.reset(options={"option": "bottom_right", "start_state": 5})
-    assert info == {"start_state": 5, "option": 3, "is_success": False}
+    assert info == {
+        "start_state": 5,
+        "option": 3,
+        "is_success": False,
+        "horizon": 50,
+        "steps_left": 50,
+    }
     np.testing.assert_allclose(obs["desired_goal"], np.array([14, 14]) / 18)
     obs, r, term, trunc, info = env.step(2)
     assert set(info) >= {"option", "start_state", "is_success", "task_reward"}

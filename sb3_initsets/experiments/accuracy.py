@@ -650,7 +650,7 @@ CONTINUOUS_HINT = (
 
 # settings that may change when a run is continued: they do not change its results (n_envs
 # does: decisions and policy updates happen per chunk of n_envs rollouts)
-RESUMABLE_CHANGES = ("episodes", "checkpoint_every")
+RESUMABLE_CHANGES = ("episodes", "checkpoint_every", "torch_threads")
 
 
 # entry-point modules of domains with continuous actions: refused from the registry alone

@@ -24,6 +24,7 @@ from gym_options.snapshots.base import Snapshot
 CASES: dict[str, tuple[dict, tuple[int, int, int]]] = {
     "InitSet-FourRooms-v0": ({}, (152, 152, 3)),
     "InitSet-FourRooms-Symbolic-v0": ({}, (152, 152, 3)),
+    "InitSet-FourRooms-Task-v0": ({}, (152, 152, 3)),
     "InitSet-MontezumaRevenge-v0": ({}, (210, 160, 3)),
     "InitSet-AntMediumMaze-v0": ({"width": 128, "height": 96}, (96, 128, 3)),
     "InitSet-AntMediumMaze-Eval-v0": (

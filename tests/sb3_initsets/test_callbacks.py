@@ -70,9 +70,10 @@ def test_ivf_callback_trains_and_logs(algo, env_id, kw, tmp_path):
     assert v.shape == (5,) and np.all((v >= 0) & (v <= 1))
 
 
-def test_stored_transitions_match_the_env(tmp_path):
+@pytest.mark.parametrize("horizon_is_failure", [True, False])
+def test_stored_transitions_match_the_env(horizon_is_failure, tmp_path):
     model = _model(DQN, gym.make("InitSet-FourRooms-Symbolic-v0"), tmp_path, learning_starts=1000)
-    cb = IVFCallback()
+    cb = IVFCallback(horizon_is_failure=horizon_is_failure)
     model.learn(200, callback=cb)
     rb, ivf = model.replay_buffer, cb.ivf
     np.testing.assert_array_equal(
@@ -84,11 +85,14 @@ def test_stored_transitions_match_the_env(tmp_path):
     np.testing.assert_array_equal(ivf._goal[:200], rb.observations["desired_goal"][:200, 0])
     np.testing.assert_array_equal(ivf._action[:200], rb.actions[:200, 0, 0])
     timeouts = rb.timeouts[:200, 0].astype(bool)
-    np.testing.assert_array_equal(ivf._done[:200], rb.dones[:200, 0] * ~timeouts)
+    # H = 50 cut-offs end the rollout as a failure (done 1, the default: V is the probability
+    # of success within H) or bootstrap (done 0)
+    expected_done = rb.dones[:200, 0] * (1 if horizon_is_failure else ~timeouts)
+    np.testing.assert_array_equal(ivf._done[:200], expected_done)
     np.testing.assert_array_equal(
         ivf._cumulant[:200], rb.rewards[:200, 0]
     )  # reward == success here
-    assert timeouts.sum() >= 3  # H = 50 cut-offs bootstrap (done 0)
+    assert timeouts.sum() >= 3
 
 
 @pytest.mark.parametrize("weighted", [True, False])
@@ -225,3 +229,63 @@ def test_callbacks_follow_options_added_at_run_time(tmp_path):
     c = clf_cb.classifiers[4]
     assert c.n_positive + c.n_negative > 0  # rollouts of the new option reached its classifier
     assert clf_cb.classifiers[0].reweight == c.reweight == "negatives"
+    obs = {k: v[None] for k, v in env.reset(options={"option": 4})[0].items()}
+    np.testing.assert_array_equal(
+        clf_cb.predict_proba(obs, ["centre"]), clf_cb.predict_proba(obs, [4])
+    )
+
+
+def test_classifier_predict_proba_takes_option_names(tmp_path):
+    env = gym.make("InitSet-FourRooms-Symbolic-v0")
+    model = _model(DQN, env, tmp_path)
+    cb = InitiationClassifierCallback(weighted=False)
+    model.learn(100, callback=cb)
+    obs, _ = env.reset(options={"option": 1, "start_state": 0})
+    batch = {k: v[None].repeat(2, 0) for k, v in obs.items()}
+    np.testing.assert_array_equal(
+        cb.predict_proba(batch, ["top_right", "bottom_left"]), cb.predict_proba(batch, [1, 2])
+    )
+    with pytest.raises(ValueError, match=re.escape("Unknown option 'top_rigth'; options are")):
+        cb.predict_proba(batch, ["top_rigth", 0])
+    msg = "option index 7 is out of range: the env has 4 options (0..3)"
+    with pytest.raises(ValueError, match=re.escape(msg)):
+        cb.predict_proba(batch, [7, 0])
+
+
+def test_ivf_callback_defaults_and_overrides(tmp_path):
+    from sb3_initsets.callbacks import CALLBACK_IVF_DEFAULTS
+
+    assert CALLBACK_IVF_DEFAULTS == {"gamma": 1.0, "learning_rate": 1e-3, "tau": 0.05}
+    model = _model(DQN, gym.make("InitSet-FourRooms-Symbolic-v0"), tmp_path)
+    default, custom = IVFCallback(), IVFCallback(ivf_kwargs={"gamma": 0.9, "batch_size": 16})
+    model.learn(40, callback=[default, custom])
+    assert (default.ivf.gamma, default.ivf.tau, default.ivf.batch_size) == (1.0, 0.05, 32)
+    assert default.ivf.optimizer.param_groups[0]["lr"] == 1e-3
+    assert (custom.ivf.gamma, custom.ivf.tau, custom.ivf.batch_size) == (0.9, 0.05, 16)
+
+
+def test_time_aware_ivf_sees_the_horizon_left(tmp_path):
+    from sb3_initsets.learners.ivf import TIME_LEFT_KEY
+
+    env = gym.make("InitSet-FourRooms-Symbolic-v0", horizon=5)
+    model = _model(DQN, env, tmp_path)
+    aware, plain = IVFCallback(), IVFCallback(time_aware=False)
+    model.learn(40, callback=[aware, plain])
+    assert TIME_LEFT_KEY not in plain.ivf.observation_space.spaces
+    ivf = aware.ivf
+    assert ivf.observation_space[TIME_LEFT_KEY] == spaces.Box(0.0, 1.0, (1,), np.float32)
+    left = ivf._obs[TIME_LEFT_KEY][: ivf.size, 0]
+    left_next = ivf._next_obs[TIME_LEFT_KEY][: ivf.size, 0]
+    np.testing.assert_allclose(left - left_next, 0.2, atol=1e-6)  # one step of five
+    done = ivf._done[: ivf.size] > 0
+    starts = np.r_[0, np.flatnonzero(done[:-1]) + 1]
+    np.testing.assert_allclose(left[starts], 1.0)  # every rollout starts with the whole horizon
+    cut = done & (ivf._cumulant[: ivf.size] == 0)
+    assert cut.any() and np.allclose(left_next[cut], 0.0)  # cut-offs: nothing left
+    obs, _ = env.reset(options={"option": 0, "start_state": 3})
+    state = {k: obs[k][None] for k in ("observation", "achieved_goal")}
+    full = {**state, TIME_LEFT_KEY: np.ones((1, 1), np.float32)}
+    goal = obs["desired_goal"][None]
+    np.testing.assert_array_equal(ivf.value(state, goal), ivf.value(full, goal))  # s0 reading
+    with pytest.raises(KeyError, match=re.escape("pass time_aware=False")):
+        aware._time_left([{"is_success": False, "option": 0}])

@@ -1,11 +1,15 @@
-"""`--tensorboard DIR`: per-episode scalars of the accuracy experiment, read back from the events."""
+"""TensorBoard scalars, read back from the event files: the accuracy experiment's
+``--tensorboard DIR`` and SB3's ``tensorboard_log`` with the initiation callbacks."""
 
 from __future__ import annotations
 
 import csv
+from pathlib import Path
 
+import gymnasium as gym
 import pytest
 
+import gym_options  # noqa: F401 - registers InitSet-*
 from sb3_initsets.cli import main as cli_main
 
 pytest.importorskip("tensorboard")
@@ -38,3 +42,35 @@ def test_accuracy_run_writes_the_named_scalars(tmp_path) -> None:
         assert [s for s, _ in sc[tag]] == [0, 1], tag
     assert sc["success/all"][-1][1] == pytest.approx(sc["true_size/all"][-1][1], abs=1e-6)
     assert "train/ivf_td_error" in sc and "train/ivf_target" in sc
+
+
+def test_tensorboard_log_has_initiation_scalars(tmp_path: Path) -> None:
+    from stable_baselines3 import DQN
+
+    from sb3_initsets.callbacks import InitiationClassifierCallback, IVFCallback
+
+    env = gym.make("InitSet-FourRooms-Symbolic-v0", horizon=10)  # short rollouts: many dumps
+    model = DQN(
+        "MultiInputPolicy",
+        env,
+        learning_starts=50,
+        policy_kwargs={"net_arch": [32]},
+        tensorboard_log=str(tmp_path),
+        seed=0,
+    )
+    ivf = IVFCallback(ivf_kwargs={"net_arch": (32,)})
+    clf = InitiationClassifierCallback(weighted=True, ivf=ivf, refit_every=4)
+    model.learn(400, callback=[ivf, clf], tb_log_name="run", log_interval=2)
+    (run_dir,) = tmp_path.glob("run_*")
+    sc = _scalars(run_dir)
+    expected = {
+        "initiation/ivf_loss",
+        "initiation/ivf_value",
+        "initiation/ivf_updates",
+        "initiation/rollout_success_rate",
+        "initiation/n_negative",  # logged at every classifier refit
+    }
+    assert expected <= set(sc), sorted(sc)
+    updates = [v for _, v in sc["initiation/ivf_updates"]]
+    assert updates == sorted(updates) and updates[-1] > updates[0] > 0  # logged as it trains
+    assert all(0.0 <= v <= 1.0 for _, v in sc["initiation/ivf_value"])

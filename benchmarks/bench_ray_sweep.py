@@ -51,7 +51,9 @@ def main() -> None:
         for t in trials
         for f in ("metrics.csv", "config.json")
     )
-    print(f"{len(trials)} trials, {args.episodes} sweeps, stride {args.stride}; files equal: {same}")
+    print(
+        f"{len(trials)} trials, {args.episodes} sweeps, stride {args.stride}; files equal: {same}"
+    )
     print(f"sequential (one process, one after another): {seq:7.1f} s")
     print(f"sweep on Ray Tune, {args.cpus} CPUs (incl. Ray start/stop): {ray_s:7.1f} s")
     print(f"ratio sweep / sequential: {ray_s / seq:.2f}x")

@@ -64,15 +64,17 @@ def test_docs_build_strict(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
 def test_docs_python_blocks_run(page: Path, tmp_path: Path, monkeypatch) -> None:
-    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 
-    learn = BaseAlgorithm.learn
+    # every SB3 algorithm's learn ends in one of these two (BaseAlgorithm.learn is abstract)
+    for cls in (OffPolicyAlgorithm, OnPolicyAlgorithm):
 
-    def capped(self, total_timesteps, *args, **kwargs):
-        kwargs.pop("progress_bar", None)  # no bar in the test log
-        return learn(self, min(int(total_timesteps), LEARN_CAP), *args, **kwargs)
+        def capped(self, total_timesteps, *args, _learn=cls.learn, **kwargs):
+            kwargs.pop("progress_bar", None)  # no bar in the test log
+            return _learn(self, min(int(total_timesteps), LEARN_CAP), *args, **kwargs)
 
-    monkeypatch.setattr(BaseAlgorithm, "learn", capped)
+        monkeypatch.setattr(cls, "learn", capped)
     monkeypatch.chdir(tmp_path)
     blocks = python_blocks(page)
     for old, new in TINY.get(page.name, []):

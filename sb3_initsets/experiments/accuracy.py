@@ -655,7 +655,11 @@ RESUMABLE_CHANGES = ("episodes", "checkpoint_every", "torch_threads")
 
 # entry-point modules of domains with continuous actions: refused from the registry alone
 # (building one robosuite env takes seconds); other domains are checked on one instance
-_CONTINUOUS_MODULES = ("gym_options.domains.manipulation", "gym_options.domains.ant_maze")
+_CONTINUOUS_MODULES = (
+    "gym_options.domains.manipulation",
+    "gym_options.domains.ant_maze",
+    "gym_options.domains.point_maze",
+)
 
 
 def check_env_id(env_id: str) -> None:
@@ -667,6 +671,10 @@ def check_env_id(env_id: str) -> None:
     if env_id not in gym.registry:
         raise ValueError(f"Unknown env id {env_id!r}.{suggest(env_id, list(gym.registry))}")
     ep = gym.registry[env_id].entry_point
+    if isinstance(ep, str) and ep.startswith("gym_options.registration:"):
+        from gym_options import registration  # a ViewCreator names its domain's module
+
+        ep = getattr(getattr(registration, ep.split(":")[1], None), "domain_entry_point", ep)
     module = ep.split(":")[0] if isinstance(ep, str) else getattr(ep, "__module__", "")
     if module.startswith(_CONTINUOUS_MODULES):
         raise TypeError(

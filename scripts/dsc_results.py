@@ -20,6 +20,13 @@ import numpy as np
 from sb3_initsets.skill_chaining.experiment import eval_curve, plot_eval_curves, read_rows
 
 
+def _successes(row: dict) -> str:
+    """``goal 3, option_1 0``: each option's successful rollouts (gestation ends at the
+    config's ``gestation``); "n/a" for runs written before the column existed."""
+    found = [f"{k.split('/', 1)[1]} {v}" for k, v in row.items() if k.startswith("successes/")]
+    return ", ".join(found) or "n/a"
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("root")
@@ -29,8 +36,8 @@ def main() -> None:
     runs: dict[str, list] = {}
     lines = [
         "| run | episodes | eval successes | eval success, last 4 evals | train success rate | "
-        "options | steps |",
-        "|---|---|---|---|---|---|---|",
+        "options | successful rollouts per option | steps |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -47,7 +54,8 @@ def main() -> None:
             f"| {d.name} | {last['episode']} | {int(y.sum())}/{len(y)} | "
             f"{np.mean(y[-4:]) if len(y) else float('nan'):.2f} | "
             f"{np.mean([r['success'] for r in train]) if train else float('nan'):.2f} | "
-            f"{last['n_options']} | {sum(r['steps'] for r in rows if r['kind'] != 'eval')} |"
+            f"{last['n_options']} | {_successes(last)} | "
+            f"{sum(r['steps'] for r in rows if r['kind'] != 'eval')} |"
         )
         if (d / "initiation_map.png").is_file():
             shutil.copy(d / "initiation_map.png", f"{out}_map_{d.name}.png")

@@ -17,9 +17,20 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from gym_options.errors import suggest
 
-__all__ = ["DSCConfig", "PAPER", "CPU", "PRESETS", "CPU_DIFFERENCES", "METHODS", "SAMPLING"]
+__all__ = [
+    "DSCConfig",
+    "PAPER",
+    "CPU",
+    "PRESETS",
+    "CPU_DIFFERENCES",
+    "CPU_EPISODES",
+    "METHODS",
+    "SAMPLING",
+]
 
 #: how initiation classifiers are trained: plain, or weighted by the IVF (Equation 1).
 METHODS = ("binary", "weighted")
@@ -73,6 +84,10 @@ class DSCConfig:
     target_noise_clip: float = 0.5
     policy_delay: int = 2
     action_noise: float = 0.1
+    #: the TD3 networks see [s, g] mapped to [-1, 1] by the spaces' bounds (an implementation
+    #: choice, not a paper setting: with raw maze coordinates the actor's tanh saturated and
+    #: the point-maze UVFA learned no goal direction; see docs/results-dsc.md).
+    scale_inputs: bool = True
     #: TD3 gradient steps per primitive step (the reference: 2, one per stored copy).
     updates_per_step: float = 2.0
     # -- the IVF ------------------------------------------------------------------------
@@ -144,6 +159,8 @@ class DSCConfig:
         for name in ("updates_per_step", "ivf_updates_per_step", "action_noise"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if not isinstance(self.scale_inputs, (bool, np.bool_)):
+            raise ValueError(f"scale_inputs must be a bool, got {self.scale_inputs!r}")
         if self.softmax_temperature <= 0:
             raise ValueError(f"softmax_temperature must be > 0, got {self.softmax_temperature}")
 
@@ -198,3 +215,6 @@ CPU_DIFFERENCES: dict[str, tuple[Any, Any]] = {
 }
 
 PRESETS: dict[str, DSCConfig] = {"paper": PAPER, "cpu": CPU}
+
+#: training episodes of the CPU results runs on InitSet-PointMediumMaze-v0 (docs/results-dsc.md).
+CPU_EPISODES = 60

@@ -151,6 +151,7 @@ class RobustDSC:
             target_noise_clip=c.target_noise_clip,
             policy_delay=c.policy_delay,
             action_noise=c.action_noise,
+            scale_inputs=c.scale_inputs,
             seed=seed,
         )
         self.ivf = IVF(
@@ -376,6 +377,9 @@ class RobustDSC:
             "executed": executed,
         }
         row.update({f"init_size/{k}": v for k, v in self.initiation_sizes().items()})
+        # successful rollouts so far: gestation ends at ``config.gestation`` (a chain that
+        # never grows shows here why)
+        row.update({f"successes/{o.name}": o.successes for o in self.chain.options})
         return row
 
     def _already_there(self, option: int, dom: OptionsDomain) -> bool:

@@ -3,7 +3,8 @@
 An SB3 :class:`~stable_baselines3.TD3` whose observation is the state concatenated with the
 goal; every option uses it with its own goal. Transitions come from option rollouts: each one
 is stored twice, with the pursued goal and with the rollout's final achieved goal (the
-reference's HER), rewards -1 / 0 by the domain's goal test, ``done`` when the goal is reached.
+reference's HER), rewards -1 / 0 by the domain's goal test, ``done`` where the goal is reached.
+Every transition of the rollout is kept in both copies (not only those up to the first reach).
 
 Classes:
     GoalTD3: acting (greedy, Gaussian noise, epsilon-greedy), storing rollouts, training.
@@ -20,8 +21,33 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3 import TD3
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
-__all__ = ["GoalTD3"]
+__all__ = ["GoalTD3", "BoxScaler"]
+
+
+class BoxScaler(BaseFeaturesExtractor):
+    """Maps each input entry affinely from its Box bounds to [-1, 1] (entries with an infinite
+    bound pass unchanged).
+
+    Raw maze coordinates (tens of units) and velocities saturate the actor's tanh from the first
+    updates, and a saturated actor gets no gradient: the point-maze UVFA then learned no goal
+    direction at all. The centre and scale are not learned and not saved (``state_dict`` is
+    unchanged).
+    """
+
+    def __init__(self, observation_space: spaces.Box) -> None:
+        super().__init__(observation_space, int(np.prod(observation_space.shape)))
+        lo = np.asarray(observation_space.low, np.float64).ravel()
+        hi = np.asarray(observation_space.high, np.float64).ravel()
+        finite = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+        centre = np.where(finite, (lo + hi) / 2, 0.0)
+        half = np.where(finite, (hi - lo) / 2, 1.0)
+        self.register_buffer("centre", th.as_tensor(centre, dtype=th.float32), persistent=False)
+        self.register_buffer("half", th.as_tensor(half, dtype=th.float32), persistent=False)
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        return (observations.flatten(1) - self.centre) / self.half
 
 
 class _SpacesEnv(gym.Env):
@@ -49,6 +75,8 @@ class GoalTD3:
         net_arch, learning_rate, batch_size, buffer_size, tau, gamma, target_policy_noise,
             target_noise_clip, policy_delay: SB3 TD3's.
         action_noise: Gaussian exploration std (in actions scaled to [-1, 1]).
+        scale_inputs: the networks see ``[s, g]`` mapped to [-1, 1] by the spaces' bounds
+            (:class:`BoxScaler`); False feeds raw values.
         seed: seeds the networks and the exploration.
     """
 
@@ -69,6 +97,7 @@ class GoalTD3:
         target_noise_clip: float = 0.5,
         policy_delay: int = 2,
         action_noise: float = 0.1,
+        scale_inputs: bool = True,
         seed: int | None = None,
     ) -> None:
         self.obs_dim = int(np.prod(observation_space.shape))
@@ -94,7 +123,10 @@ class GoalTD3:
             policy_delay=policy_delay,
             target_policy_noise=target_policy_noise,
             target_noise_clip=target_noise_clip,
-            policy_kwargs={"net_arch": list(net_arch)},
+            policy_kwargs={
+                "net_arch": list(net_arch),
+                **({"features_extractor_class": BoxScaler} if scale_inputs else {}),
+            },
             seed=seed,
             device="cpu",
         )
@@ -145,16 +177,14 @@ class GoalTD3:
         act = np.asarray(actions, np.float32)
         scaled = 2.0 * (act - self._lo) / (self._hi - self._lo) - 1.0
         buf = self.model.replay_buffer
+        # every transition twice (the reference's HER): a transition that reaches the goal
+        # gets reward 0 and ends its TD target there; nothing after it is dropped (the
+        # rollout may pass its final position, or a child's subgoal, before it ends)
         for g in (np.asarray(goal, np.float32), ag[-1]):
             hit = np.asarray(self.goal_reached(ag[1:], g), bool)
-            if hit.any():  # the rollout "ends" at the first reach of this goal
-                hit[int(np.argmax(hit)) + 1 :] = False
-                stop = int(np.argmax(hit)) + 1
-            else:
-                stop = T
-            x, nx = self._joint(obs[:stop], g), self._joint(obs[1 : stop + 1], g)
-            r = np.where(hit[:stop], 0.0, -1.0).astype(np.float32)
-            for t in range(stop):
+            x, nx = self._joint(obs[:-1], g), self._joint(obs[1:], g)
+            r = np.where(hit, 0.0, -1.0).astype(np.float32)
+            for t in range(T):
                 buf.add(
                     x[t : t + 1],
                     nx[t : t + 1],

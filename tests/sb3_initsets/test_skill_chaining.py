@@ -190,17 +190,19 @@ def test_ivf_and_policy_relabelling() -> None:
     )
     dsc._learn_from_rollout(0, r)
     ivf = dsc.ivf
-    # pursued goal: 2 transitions, cumulant and done on the first reach; reached goal: 4
+    # IVF: pursued goal: 2 transitions, cumulant and done on the first reach; reached goal: 4
     assert ivf.size == 6
     np.testing.assert_array_equal(ivf._cumulant[:6], [0, 1, 0, 0, 0, 1])
     np.testing.assert_array_equal(ivf._done[:6], [0, 1, 0, 0, 0, 1])
     np.testing.assert_allclose(ivf._goal[:2], [[0.45, 0.05]] * 2)
     np.testing.assert_allclose(ivf._goal[2:6], [[0.8, 0.0]] * 4)
     buf = dsc.agent.model.replay_buffer
-    assert buf.pos == 6
-    np.testing.assert_array_equal(buf.rewards[:6, 0], [-1, 0, -1, -1, -1, 0])
-    np.testing.assert_array_equal(buf.dones[:6, 0], [0, 1, 0, 0, 0, 1])
-    np.testing.assert_allclose(buf.observations[:2, 0, 2:], [[0.45, 0.05]] * 2)  # [s, g]
+    # the policy keeps every transition in both copies (the reference's HER): 2 x 4
+    assert buf.pos == 8
+    np.testing.assert_array_equal(buf.rewards[:8, 0], [-1, 0, -1, -1, -1, -1, -1, 0])
+    np.testing.assert_array_equal(buf.dones[:8, 0], [0, 1, 0, 0, 0, 0, 0, 1])
+    np.testing.assert_allclose(buf.observations[:4, 0, 2:], [[0.45, 0.05]] * 4)  # [s, g]
+    np.testing.assert_allclose(buf.observations[4:8, 0, 2:], [[0.8, 0.0]] * 4)
     np.testing.assert_array_equal(buf.actions[0, 0], [0.5, 0.5])
     c = dsc.chain.options[0]
     assert (c.rollouts, c.successes, c.classifier.n_negative) == (1, 0, 1)

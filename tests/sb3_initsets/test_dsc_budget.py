@@ -1,0 +1,97 @@
+"""Robust DSC on InitSet-PointMediumMaze-v0: can the chain grow within the CPU preset's budget?
+
+The first results runs (cpu preset, 60 episodes) never grew the chain: the goal option
+never reached its ``gestation`` successful rollouts. These tests separate the learner from the
+protocol: an *oracle* option policy (a straight-line controller toward the goal, blocked by
+walls like a UVFA that reaches only nearby goals) replaces the TD3 actor, everything else is
+the real RobustDSC on the real maze (random training starts, back-to-back option rollouts,
+epsilon-greedy exploration, gestation, growth rule).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+import gym_options  # noqa: F401  (registers the ids)
+from sb3_initsets.skill_chaining import PRESETS, DSCConfig, RobustDSC
+from sb3_initsets.skill_chaining.config import CPU_EPISODES
+
+
+def _oracle_dsc(cfg: DSCConfig, seed: int) -> RobustDSC:
+    dsc = RobustDSC(
+        gym.make("InitSet-PointMediumMaze-v0", max_episode_steps=cfg.episode_steps),
+        eval_env=gym.make("InitSet-PointMediumMaze-Eval-v0", max_episode_steps=cfg.episode_steps),
+        config=cfg,
+        seed=seed,
+    )
+    agent = dsc.agent
+
+    def act(obs: np.ndarray, goal: np.ndarray, *, epsilon: float) -> np.ndarray:
+        if agent.rng.random() < epsilon:
+            return agent.random_action()
+        # toward the goal, damped; MuJoCo's y is the paper frame's -y
+        a = np.clip((goal - obs[:2]) - 0.3 * obs[2:], -1, 1) * [1, -1]
+        return a.astype(np.float32)
+
+    agent.act = act  # type: ignore[method-assign]
+    agent.train = lambda steps: 0  # type: ignore[method-assign]  # nothing to learn
+    return dsc
+
+
+def _cfg(preset: str) -> DSCConfig:
+    # the oracle needs no TD3 / IVF updates and small networks; the episode structure
+    # (steps, horizon, exploration, gestation, starts) is the preset's
+    return PRESETS[preset].replace(
+        method="binary",
+        updates_per_step=0.0,
+        ivf_updates_per_step=0.0,
+        net_arch=(16, 16),
+        ivf_net_arch=(16, 16),
+        classifier_net_arch=(16,),
+        classifier_epochs=1,
+    )
+
+
+def test_oracle_goal_option_leaves_gestation_within_the_cpu_budget() -> None:
+    cfg = _cfg("cpu")
+    dsc = _oracle_dsc(cfg, seed=0)
+    # half the results budget: the maze's start-to-goal path is monotone in x and y, so a
+    # goal-pushing policy succeeds from about half of the random starts
+    dsc.learn(CPU_EPISODES // 2)
+    goal = dsc.chain.options[0]
+    assert goal.successes >= cfg.gestation, (goal.successes, goal.rollouts)
+    assert len(dsc.chain) >= 2  # a child was created once the goal option matured
+    rows = [r for r in dsc.history if r["kind"] != "eval"]
+    assert rows[-1]["successes/goal"] == goal.successes
+    counts = [r["successes/goal"] for r in rows]
+    assert counts == sorted(counts)  # the logged count only grows
+
+
+def test_policy_stores_every_transition_twice_with_tolerance_rewards() -> None:
+    """The reference's HER for the shared TD3: all T transitions with the pursued goal and
+    all T with the final reached xy; reward 0 / done exactly where that goal is reached.
+    (The first version cut each copy at its first reach and lost the rest of the rollout.)"""
+    from gym_options.domains.point_maze import PointMediumMazeEnv
+    from sb3_initsets.skill_chaining.uvfa import GoalTD3
+
+    d = PointMediumMazeEnv()
+    agent = GoalTD3(
+        d.observation_space, d.goal_space, d.action_space, d.goal_reached, net_arch=(8,), seed=0
+    )
+    # a ball passing (5, 0) at step 2, then coming back to rest near (4.2, 0)
+    x = np.array([3.0, 4.0, 5.0, 5.4, 4.8, 4.3, 4.2], np.float32)
+    ach = np.stack([x, np.zeros_like(x)], 1)
+    obs = np.concatenate([ach, np.zeros_like(ach)], 1)
+    acts = np.zeros((6, 2), np.float32)
+    agent.add_rollout(obs, ach, acts, np.array([5.2, 0.0], np.float32))
+    buf = agent.model.replay_buffer
+    assert buf.size() == 12
+    # pursued (5.2, 0): within 0.5 at s_2 (5.0), s_3 (5.4) and s_4 (4.8)
+    np.testing.assert_array_equal(buf.rewards[:6, 0], [-1, 0, 0, 0, -1, -1])
+    np.testing.assert_array_equal(buf.dones[:6, 0], [0, 1, 1, 1, 0, 0])
+    # final reached xy (4.2, 0): within 0.5 at s_1 (4.0), s_5 (4.3) and s_6
+    np.testing.assert_array_equal(buf.rewards[6:12, 0], [0, -1, -1, -1, 0, 0])
+    np.testing.assert_array_equal(buf.dones[6:12, 0], [1, 0, 0, 0, 1, 1])
+    np.testing.assert_allclose(buf.observations[6:12, 0, 4:], [[4.2, 0.0]] * 6)
+    np.testing.assert_allclose(buf.next_observations[:6, 0, 0], x[1:])

@@ -43,11 +43,11 @@ class BoxScaler(BaseFeaturesExtractor):
         finite = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
         centre = np.where(finite, (lo + hi) / 2, 0.0)
         half = np.where(finite, (hi - lo) / 2, 1.0)
-        self.register_buffer("centre", th.as_tensor(centre, dtype=th.float32), persistent=False)
-        self.register_buffer("half", th.as_tensor(half, dtype=th.float32), persistent=False)
+        self.register_buffer("_centre", th.as_tensor(centre, dtype=th.float32), persistent=False)
+        self.register_buffer("_scale", th.as_tensor(half, dtype=th.float32), persistent=False)
 
     def forward(self, observations: th.Tensor) -> th.Tensor:
-        return (observations.flatten(1) - self.centre) / self.half
+        return (observations.flatten(1) - self._centre) / self._scale
 
 
 class _SpacesEnv(gym.Env):

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
+from gymnasium import spaces
 
 import gym_options  # noqa: F401  (registers the ids)
 from sb3_initsets.skill_chaining import PRESETS, DSCConfig, RobustDSC
@@ -95,3 +97,40 @@ def test_policy_stores_every_transition_twice_with_tolerance_rewards() -> None:
     np.testing.assert_array_equal(buf.dones[6:12, 0], [1, 0, 0, 0, 1, 1])
     np.testing.assert_allclose(buf.observations[6:12, 0, 4:], [[4.2, 0.0]] * 6)
     np.testing.assert_allclose(buf.next_observations[:6, 0, 0], x[1:])
+
+
+def test_td3_networks_see_inputs_scaled_to_unit_range() -> None:
+    """Raw paper-frame coordinates (up to 26) and velocities reach the actor unscaled in the
+    first version; its tanh saturates. BoxScaler maps the Box bounds to [-1, 1]."""
+    import torch as th
+
+    from gym_options.domains.point_maze import PointMediumMazeEnv
+    from sb3_initsets.skill_chaining.uvfa import BoxScaler, GoalTD3
+
+    d = PointMediumMazeEnv()
+    agent = GoalTD3(
+        d.observation_space, d.goal_space, d.action_space, d.goal_reached, net_arch=(8,), seed=0
+    )
+    joint = agent.model.observation_space
+    corners = th.as_tensor(np.stack([joint.low, joint.high, (joint.low + joint.high) / 2]))
+    for net in (agent.model.actor, agent.model.critic):
+        assert isinstance(net.features_extractor, BoxScaler)
+        f = net.features_extractor(corners).numpy()
+        np.testing.assert_allclose(f, [[-1] * 6, [1] * 6, [0] * 6], atol=1e-6)
+    # not learned, not saved: the checkpoint format is unchanged
+    assert not any("_centre" in k or "_scale" in k for k in agent.model.policy.state_dict())
+    raw = GoalTD3(
+        d.observation_space,
+        d.goal_space,
+        d.action_space,
+        d.goal_reached,
+        net_arch=(8,),
+        scale_inputs=False,
+        seed=0,
+    )
+    assert not isinstance(raw.model.actor.features_extractor, BoxScaler)
+    inf = spaces.Box(-np.inf, np.inf, (2,), np.float32)
+    x = th.tensor([[3.0, -4.0]])
+    np.testing.assert_allclose(BoxScaler(inf)(x).numpy(), x.numpy())  # unbounded: unchanged
+    with pytest.raises(ValueError, match="scale_inputs must be a bool"):
+        PRESETS["cpu"].replace(scale_inputs="yes")

@@ -85,9 +85,10 @@ class DSCConfig:
     policy_delay: int = 2
     action_noise: float = 0.1
     #: the TD3 networks see [s, g] mapped to [-1, 1] by the spaces' bounds (an implementation
-    #: choice, not a paper setting: with raw maze coordinates the actor's tanh saturated and
-    #: the point-maze UVFA learned no goal direction; see docs/results-dsc.md).
-    scale_inputs: bool = True
+    #: knob, not a paper setting; off = raw inputs, as the reference). Only for spaces whose
+    #: bounds are real ranges: the Ant maze's +-1e4 placeholder bounds would flatten its joint
+    #: entries to ~0 (its smoke test then grows no option). See docs/results-dsc.md.
+    scale_inputs: bool = False
     #: TD3 gradient steps per primitive step (the reference: 2, one per stored copy).
     updates_per_step: float = 2.0
     # -- the IVF ------------------------------------------------------------------------

@@ -30,10 +30,10 @@ class BoxScaler(BaseFeaturesExtractor):
     """Maps each input entry affinely from its Box bounds to [-1, 1] (entries with an infinite
     bound pass unchanged).
 
-    Raw maze coordinates (tens of units) and velocities saturate the actor's tanh from the first
-    updates, and a saturated actor gets no gradient: the point-maze UVFA then learned no goal
-    direction at all. The centre and scale are not learned and not saved (``state_dict`` is
-    unchanged).
+    With raw point-maze coordinates (tens of units) half of the trained actor's outputs were
+    saturated and it had learned no goal direction; whether scaling fixes that is not yet
+    measured. Bounds must be real ranges (placeholder bounds such as +-1e4 flatten those entries
+    to ~0). The centre and scale are not learned and not saved (``state_dict`` is unchanged).
     """
 
     def __init__(self, observation_space: spaces.Box) -> None:
@@ -76,7 +76,8 @@ class GoalTD3:
             target_noise_clip, policy_delay: SB3 TD3's.
         action_noise: Gaussian exploration std (in actions scaled to [-1, 1]).
         scale_inputs: the networks see ``[s, g]`` mapped to [-1, 1] by the spaces' bounds
-            (:class:`BoxScaler`); False feeds raw values.
+            (:class:`BoxScaler`; only where the bounds are real ranges); False (default) feeds
+            raw values.
         seed: seeds the networks and the exploration.
     """
 
@@ -97,7 +98,7 @@ class GoalTD3:
         target_noise_clip: float = 0.5,
         policy_delay: int = 2,
         action_noise: float = 0.1,
-        scale_inputs: bool = True,
+        scale_inputs: bool = False,
         seed: int | None = None,
     ) -> None:
         self.obs_dim = int(np.prod(observation_space.shape))

@@ -100,8 +100,8 @@ def test_policy_stores_every_transition_twice_with_tolerance_rewards() -> None:
 
 
 def test_td3_networks_see_inputs_scaled_to_unit_range() -> None:
-    """Raw paper-frame coordinates (up to 26) and velocities reach the actor unscaled in the
-    first version; its tanh saturates. BoxScaler maps the Box bounds to [-1, 1]."""
+    """With ``scale_inputs`` the actor and critics see the Box bounds mapped to [-1, 1] (raw
+    paper-frame coordinates up to 26 left half the trained actor's outputs saturated)."""
     import torch as th
 
     from gym_options.domains.point_maze import PointMediumMazeEnv
@@ -109,7 +109,13 @@ def test_td3_networks_see_inputs_scaled_to_unit_range() -> None:
 
     d = PointMediumMazeEnv()
     agent = GoalTD3(
-        d.observation_space, d.goal_space, d.action_space, d.goal_reached, net_arch=(8,), seed=0
+        d.observation_space,
+        d.goal_space,
+        d.action_space,
+        d.goal_reached,
+        net_arch=(8,),
+        scale_inputs=True,
+        seed=0,
     )
     joint = agent.model.observation_space
     corners = th.as_tensor(np.stack([joint.low, joint.high, (joint.low + joint.high) / 2]))
@@ -125,10 +131,10 @@ def test_td3_networks_see_inputs_scaled_to_unit_range() -> None:
         d.action_space,
         d.goal_reached,
         net_arch=(8,),
-        scale_inputs=False,
         seed=0,
     )
-    assert not isinstance(raw.model.actor.features_extractor, BoxScaler)
+    assert not isinstance(raw.model.actor.features_extractor, BoxScaler)  # the default
+    assert not PRESETS["paper"].scale_inputs and not PRESETS["cpu"].scale_inputs
     inf = spaces.Box(-np.inf, np.inf, (2,), np.float32)
     x = th.tensor([[3.0, -4.0]])
     np.testing.assert_allclose(BoxScaler(inf)(x).numpy(), x.numpy())  # unbounded: unchanged

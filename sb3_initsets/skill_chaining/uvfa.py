@@ -41,8 +41,8 @@ class BoxScaler(BaseFeaturesExtractor):
         lo = np.asarray(observation_space.low, np.float64).ravel()
         hi = np.asarray(observation_space.high, np.float64).ravel()
         finite = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
-        centre = np.where(finite, (lo + hi) / 2, 0.0)
-        half = np.where(finite, (hi - lo) / 2, 1.0)
+        lo, hi = np.where(finite, lo, -1.0), np.where(finite, hi, 1.0)  # unbounded: x -> x
+        centre, half = (lo + hi) / 2, (hi - lo) / 2
         self.register_buffer("_centre", th.as_tensor(centre, dtype=th.float32), persistent=False)
         self.register_buffer("_scale", th.as_tensor(half, dtype=th.float32), persistent=False)
 

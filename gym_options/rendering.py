@@ -255,3 +255,35 @@ def _import_mujoco() -> Any:
     from gym_options.errors import require
 
     return require("mujoco", "robotics")
+
+
+def maze_views(model: Any, body: str, *, span: float, follow_distance: float) -> dict[str, View]:
+    """The mazes' two views: ``"top"`` (orthographic, centred on the MuJoCo origin, ``span``
+    metres high) and ``"follow"`` (a camera tracking ``body`` from ``follow_distance``).
+
+    MuJoCo's y is the paper frame's -y, so a domain flips ``"top"`` frames top to bottom
+    (:func:`upright`) for the paper frame to read x right, y up.
+    """
+    mujoco = _import_mujoco()
+    tracked = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+
+    def top(cam: Any) -> None:
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:] = (0.0, 0.0, 0.0)
+        cam.distance, cam.azimuth, cam.elevation = span, 90.0, -90.0
+
+    def follow(cam: Any) -> None:
+        cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+        cam.trackbodyid = tracked
+        cam.distance, cam.azimuth, cam.elevation = follow_distance, 270.0, -65.0
+
+    return {
+        # shadows and reflections would triple the cost of a software-rendered frame
+        "top": View(setup=top, orthographic=True, fovy=span, shadows=False, reflections=False),
+        "follow": View(setup=follow, shadows=False, reflections=False),
+    }
+
+
+def upright(frame: np.ndarray, view: str) -> np.ndarray:
+    """A maze frame with the ``"top"`` view flipped into the paper frame (see :func:`maze_views`)."""
+    return np.ascontiguousarray(frame[::-1]) if view == "top" else frame

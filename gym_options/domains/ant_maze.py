@@ -72,7 +72,13 @@ from gymnasium import spaces
 from gym_options.domain import OptionsDomain
 from gym_options.errors import require, suggest
 from gym_options.options import Option
-from gym_options.rendering import MujocoFrameRenderer, View, check_render_mode
+from gym_options.rendering import (
+    MujocoFrameRenderer,
+    View,
+    check_render_mode,
+    maze_views,
+    upright,
+)
 from gym_options.snapshots.base import Snapshot
 from gym_options.snapshots.mujoco import MujocoBackend, MujocoState
 
@@ -467,28 +473,7 @@ class AntMediumMazeEnv(gym.Env, OptionsDomain):
 
     # -- rendering -------------------------------------------------------------------------
     def _views(self) -> dict[str, View]:
-        mujoco = require("mujoco", "robotics")
-        torso = mujoco.mj_name2id(self.ant.model, mujoco.mjtObj.mjOBJ_BODY, "torso")
-
-        def top(cam: Any) -> None:
-            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-            cam.lookat[:] = (0.0, 0.0, 0.0)  # the maze centre, (10, 10) in the paper frame
-            # MuJoCo x right, y up; the frame is flipped top-to-bottom in render() so the
-            # paper frame (a mirror image of MuJoCo's) reads upright: x right, y up
-            cam.distance, cam.azimuth, cam.elevation = TOP_VIEW_SPAN, 90.0, -90.0
-
-        def follow(cam: Any) -> None:
-            cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-            cam.trackbodyid = torso
-            cam.distance, cam.azimuth, cam.elevation = 9.0, 270.0, -65.0
-
-        return {
-            # shadows and reflections would triple the cost of a software-rendered frame
-            "top": View(
-                setup=top, orthographic=True, fovy=TOP_VIEW_SPAN, shadows=False, reflections=False
-            ),
-            "follow": View(setup=follow, shadows=False, reflections=False),
-        }
+        return maze_views(self.ant.model, "torso", span=TOP_VIEW_SPAN, follow_distance=9.0)
 
     def top_view_pixels(self, xy: Any) -> np.ndarray:
         """Paper-frame points -> (column, row) pixel coordinates in the ``"top"`` view's frames.
@@ -515,8 +500,7 @@ class AntMediumMazeEnv(gym.Env, OptionsDomain):
         """A frame from ``view`` (one of :data:`RENDER_VIEWS`), whatever ``camera_name`` is."""
         if self.renderer is None:
             raise ValueError('render_view needs an env made with render_mode="rgb_array"')
-        frame = self.renderer.render(view)
-        return np.ascontiguousarray(frame[::-1]) if view == "top" else frame
+        return upright(self.renderer.render(view), view)
 
     def close(self) -> None:
         if getattr(self, "renderer", None) is not None:

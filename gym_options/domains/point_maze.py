@@ -66,7 +66,13 @@ from gym_options.domains.ant_maze import (
 )
 from gym_options.errors import require, suggest
 from gym_options.options import Option
-from gym_options.rendering import MujocoFrameRenderer, View, check_render_mode
+from gym_options.rendering import (
+    MujocoFrameRenderer,
+    View,
+    check_render_mode,
+    maze_views,
+    upright,
+)
 from gym_options.snapshots.base import Snapshot
 from gym_options.snapshots.mujoco import MujocoBackend, MujocoState
 
@@ -319,26 +325,7 @@ class PointMediumMazeEnv(gym.Env, OptionsDomain):
 
     # -- rendering -------------------------------------------------------------------------
     def _views(self) -> dict[str, View]:
-        mujoco = require("mujoco", "robotics")
-        ball = mujoco.mj_name2id(self.point.model, mujoco.mjtObj.mjOBJ_BODY, "particle")
-
-        def top(cam: Any) -> None:
-            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-            cam.lookat[:] = (0.0, 0.0, 0.0)  # the maze centre, (10, 10) in the paper frame
-            # MuJoCo's y is the paper frame's -y: render() flips the frame top to bottom
-            cam.distance, cam.azimuth, cam.elevation = TOP_VIEW_SPAN, 90.0, -90.0
-
-        def follow(cam: Any) -> None:
-            cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-            cam.trackbodyid = ball
-            cam.distance, cam.azimuth, cam.elevation = 2.5, 270.0, -65.0
-
-        return {
-            "top": View(
-                setup=top, orthographic=True, fovy=TOP_VIEW_SPAN, shadows=False, reflections=False
-            ),
-            "follow": View(setup=follow, shadows=False, reflections=False),
-        }
+        return maze_views(self.point.model, "particle", span=TOP_VIEW_SPAN, follow_distance=2.5)
 
     def top_view_pixels(self, xy: Any) -> np.ndarray:
         """Paper-frame points -> (column, row) pixel coordinates in the ``"top"`` view's frames.
@@ -367,8 +354,7 @@ class PointMediumMazeEnv(gym.Env, OptionsDomain):
         """A frame from ``view`` (one of :data:`RENDER_VIEWS`), whatever ``camera_name`` is."""
         if self.renderer is None:
             raise ValueError('render_view needs an env made with render_mode="rgb_array"')
-        frame = self.renderer.render(view)
-        return np.ascontiguousarray(frame[::-1]) if view == "top" else frame
+        return upright(self.renderer.render(view), view)
 
     def close(self) -> None:
         if getattr(self, "renderer", None) is not None:

@@ -38,13 +38,36 @@ def main() -> None:
     )
 
     t0 = time.perf_counter()
+    seq_trials = []
     for t in trials:
+        t1 = time.perf_counter()
         run_accuracy(AccuracyConfig.from_dict(t.config), root / "seq" / t.name, progress=False)
+        seq_trials.append(time.perf_counter() - t1)
     seq = time.perf_counter() - t0
 
+    # where the sweep's time goes: Ray start-up, the trials (first and last file each wrote,
+    # as wall-clock stamps), Tune's wrap-up, Ray shut-down
+    stamps: dict[str, float] = {}
+    start_ray, fit = sw._start_ray, sw._fit
+
+    def timed_start(*a, **k):
+        stamps["init0"] = time.time()
+        r = start_ray(*a, **k)
+        stamps["init1"] = time.time()
+        return r
+
+    def timed_fit(*a, **k):
+        stamps["fit0"] = time.time()
+        r = fit(*a, **k)
+        stamps["fit1"] = time.time()
+        return r
+
+    sw._start_ray, sw._fit = timed_start, timed_fit
     t0 = time.perf_counter()
+    w0 = time.time()
     rep = sw.run_sweep("accuracy", trials, root / "sweep", cpus=args.cpus, log=lambda *a: None)
     ray_s = time.perf_counter() - t0
+    w1 = time.time()
     assert not rep.failed, rep.failed
     same = all(
         (root / "seq" / t.name / f).read_bytes() == (Path(t.out_dir) / f).read_bytes()
@@ -57,6 +80,21 @@ def main() -> None:
     print(f"sequential (one process, one after another): {seq:7.1f} s")
     print(f"sweep on Ray Tune, {args.cpus} CPUs (incl. Ray start/stop): {ray_s:7.1f} s")
     print(f"ratio sweep / sequential: {ray_s / seq:.2f}x")
+    print("sequential trials: " + ", ".join(f"{x:.1f} s" for x in seq_trials))
+    print(f"  Ray start-up (ray.init): {stamps['init1'] - stamps['init0']:6.1f} s")
+    for t in trials:
+        files = [f for f in Path(t.out_dir).rglob("*") if f.is_file() and "_tune" not in f.parts]
+        first = min(f.stat().st_mtime for f in files)
+        last = max(f.stat().st_mtime for f in files)
+        print(
+            f"  trial {t.name}: first file at +{first - stamps['fit0']:5.1f} s of fit, "
+            f"last at +{last - stamps['fit0']:5.1f} s (span {last - first:5.1f} s)"
+        )
+    print(f"  Tuner.fit in all: {stamps['fit1'] - stamps['fit0']:6.1f} s")
+    print(
+        f"  Ray shut-down and the rest: {w1 - stamps['fit1']:6.1f} s; before ray.init: "
+        f"{stamps['init0'] - w0:5.1f} s"
+    )
 
 
 if __name__ == "__main__":

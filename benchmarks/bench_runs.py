@@ -64,8 +64,9 @@ import os
 size = sum(os.path.getsize(os.path.join(d, f)) for d, _, fs in os.walk(os.path.join(out, "checkpoint")) for f in fs)
 resume = None
 if "--resume" in sys.argv:
+    n_fresh = len(resume_t)  # the baseline also calls its resume function on a fresh run
     A.run_accuracy(make_cfg(episodes + 1), out, progress=False)
-    resume = resume_t[0] if resume_t else None
+    resume = resume_t[n_fresh] if len(resume_t) > n_fresh else None
 per_episode = float(np.median(np.diff(stamps[:episodes]))) if episodes > 1 else None
 per_episode_cpu = float(np.median(np.diff(cpu_stamps[:episodes]))) if episodes > 1 else None
 import hashlib

@@ -13,6 +13,7 @@ Ray is the ``sweep`` extra and is imported only by :func:`run_sweep` (not by a d
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import socket
@@ -210,7 +211,21 @@ def _trainable(config: dict[str, Any]) -> None:
     tune.report({k: m[k][-1] for k in runner.metrics if m.get(k)})
 
 
-def _start_ray(address: str | None, cpus: int | None) -> Any:
+_WARM_ENV = "INITSETS_SWEEP_WARM"
+
+
+def _warm_worker() -> None:
+    """Ray's worker set-up hook: import the experiment's run function while Tune starts.
+
+    Ray starts the local workers at ``ray.init``; importing torch, SB3 and the domains there
+    (about 2 s) overlaps Tune's own set-up instead of delaying each first trial.
+    """
+    target = os.environ.get(_WARM_ENV)
+    if target:
+        importlib.import_module(target.partition(":")[0])
+
+
+def _start_ray(address: str | None, cpus: int | None, warm: str | None = None) -> Any:
     if address is not None:
         _check_address(address)
     ray = require("ray", "sweep")
@@ -236,7 +251,10 @@ def _start_ray(address: str | None, cpus: int | None) -> Any:
                 include_dashboard=False,
                 configure_logging=False,
                 log_to_driver=False,
-                runtime_env={"env_vars": {"PYTHONPATH": path}},
+                runtime_env={
+                    "env_vars": {"PYTHONPATH": path, _WARM_ENV: warm or ""},
+                    "worker_process_setup_hook": f"{__name__}._warm_worker",
+                },
             )
             return ray
         except Exception as e:  # Ray gives its raylet 30 s to register, too short on a busy host
@@ -273,7 +291,7 @@ def run_sweep(
     if not todo:
         return report
     t0 = time.perf_counter()
-    ray = _start_ray(address, cpus)
+    ray = _start_ray(address, cpus, warm=get_experiment(experiment).run)
     out.mkdir(parents=True, exist_ok=True)
     settings.write_text(
         json.dumps({"experiment": experiment, "trials": {t.name: t.config for t in trials}})

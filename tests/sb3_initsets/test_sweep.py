@@ -149,3 +149,15 @@ def test_library_and_other_commands_do_not_import_ray_or_rliable(tmp_path) -> No
     )
     root = Path(__file__).resolve().parents[2]
     subprocess.run([sys.executable, "-c", code], check=True, cwd=root, capture_output=True)
+
+
+def test_worker_setup_hook_imports_the_experiments_module(monkeypatch) -> None:
+    """Ray runs ``_warm_worker`` in each local worker at start-up: it must import the module of
+    the run function named in the environment (and do nothing when none is named)."""
+    monkeypatch.delitem(sys.modules, "colorsys", raising=False)
+    monkeypatch.delenv(sw._WARM_ENV, raising=False)
+    sw._warm_worker()
+    assert "colorsys" not in sys.modules
+    monkeypatch.setenv(sw._WARM_ENV, "colorsys:rgb_to_hsv")
+    sw._warm_worker()
+    assert "colorsys" in sys.modules

@@ -3,7 +3,8 @@
     python scripts/manipulation_results.py runs/door --out docs/img/manipulation_door
 
 Writes the per-condition curves and the per-seed table (``compare_runs``), and prints a
-condition-level table: mean over seeds and a t-based 95% confidence interval of the training
+condition-level table (also written to OUT/conditions.md and .json; each run's CSV and JSON files are
+copied to OUT/runs/<run>/): mean over seeds and a t-based 95% confidence interval of the training
 success of the chosen starts (whole run and its last 20% of episodes) and of the last
 evaluation's accuracy and true / predicted initiation-set size.
 """
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 from collections import defaultdict
 from pathlib import Path
 
@@ -58,6 +60,14 @@ def main() -> None:
     table = "\n".join(lines)
     print("\n" + table)
     out = Path(args.out)
+    # the runs' small files (CSV, JSON) beside the summary, so the numbers can be re-derived
+    # without the run directories (which hold checkpoints and are not committed)
+    for d in dirs:
+        keep = out / "runs" / d.name
+        keep.mkdir(parents=True, exist_ok=True)
+        for f in d.iterdir():
+            if f.is_file() and f.suffix in (".csv", ".json"):
+                shutil.copyfile(f, keep / f.name)
     (out / "conditions.md").write_text(table + "\n")
     (out / "conditions.json").write_text(json.dumps(groups, indent=1) + "\n")
 

@@ -457,6 +457,7 @@ def run_scripted(
     choice: str = "proportional",
     seed: int = 0,
     rollouts: list[Any] | None = None,
+    classifier_kwargs: dict[str, Any] | None = None,
     progress: bool = False,
 ) -> ScriptedResult:
     """The selector with the domain's scripted controller as a fixed option policy.
@@ -467,7 +468,9 @@ def run_scripted(
     initiation set of the controller. Every ``eval_every`` episodes the predicted set
     (priority > 0.5) is compared with it. Only ``binary`` and ``random``: the IVF of
     weighted/gvf needs pi(s) from the observation, which the controller (it reads the
-    simulator) does not give.
+    simulator) does not give. ``classifier_kwargs`` go to the
+    :class:`~sb3_initsets.learners.start_initiation.TrajectoryClassifier` (e.g.
+    ``standardize`` and ``label_start``).
     """
     if method not in ("binary", "random"):
         raise ValueError(f"run_scripted supports methods 'binary' and 'random', got {method!r}")
@@ -490,6 +493,7 @@ def run_scripted(
         np.ones(1, np.float32),
         method=method,
         gestation=gestation,
+        classifier_kwargs=classifier_kwargs,
         seed=seed,
     )
     selector = StartStateSelector(

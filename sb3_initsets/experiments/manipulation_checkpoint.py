@@ -105,6 +105,7 @@ def _load_learner(learner: Any, tensors: dict[str, Any], meta: dict[str, Any]) -
         clf.positives.extend(tensors[f"clf/pos/{i}"].numpy() for i in range(m["n_pos"]))
         clf.negatives.extend(tensors[f"clf/neg/{i}"].numpy() for i in range(m["n_neg"]))
         clf.n_fits = m["n_fits"]
+        clf.mean = clf.std = None  # standardize: recomputed from the examples of the last fit
         if "clf/net" in tensors:
             from sb3_initsets.learners.classifiers import InitiationClassifier
 

@@ -94,6 +94,16 @@ class TrajectoryClassifier:
         reweight: ``"none"`` (binary) or ``"both"``/``"negatives"`` (Equation 1 weights).
         max_trajectories: trajectories kept per class (100).
         net_arch, epochs, batch_size, learning_rate: the refit (256-128, 1, 32, 1e-3).
+        standardize: feed the network each input dimension standardised by the stored
+            examples' mean and standard deviation (recomputed at every refit). Off in the
+            reference; see ``label_start``.
+        label_start: also label each trajectory's first observation s_0 (the learner passes it;
+            the reference labels only s_1..s_T). The selector scores start observations, which
+            the reference's examples never contain: on Lever with the scripted controller the
+            reset observations (zero joint velocities) were out of the examples' distribution
+            and the refit classifier predicted every start negative (accuracy 0.69 = the
+            all-negative rate); with both options on, the known-answer check passes
+            (docs/results-manipulation.md).
         seed: base seed of each refit's initialisation and minibatch order.
 
     Example:
@@ -118,10 +128,15 @@ class TrajectoryClassifier:
         epochs: int = 1,
         batch_size: int = 32,
         learning_rate: float = 1e-3,
+        standardize: bool = False,
+        label_start: bool = False,
         seed: int | None = None,
     ) -> None:
         self.observation_space, self.goal_space = observation_space, goal_space
         self.reweight = reweight
+        self.standardize, self.label_start = bool(standardize), bool(label_start)
+        self.mean: np.ndarray | None = None
+        self.std: np.ndarray | None = None
         self.max_trajectories = _positive_int("max_trajectories", max_trajectories)
         self.fit_kwargs = dict(
             reweight=reweight,
@@ -176,6 +191,14 @@ class TrajectoryClassifier:
         if not self.can_fit():
             return {}
         x, y = self.examples()
+        if self.standardize:
+            x = self._standardized(x, refresh=True)
+            if value_fn is not None:  # the IVF reads raw observations
+                raw_value_fn = value_fn
+
+                def value_fn(obs: np.ndarray, goals: np.ndarray) -> np.ndarray:
+                    return raw_value_fn(self._raw(obs), goals)
+
         g = np.zeros(self.goal_space.shape, np.float32) if goal is None else goal
         seed = None if self.seed is None else self.seed + self.n_fits
         clf = InitiationClassifier(
@@ -195,7 +218,19 @@ class TrajectoryClassifier:
         """P(s in I) of the last fit; 1.0 everywhere before the first fit."""
         if self.model is None:
             return np.ones(len(obs), np.float32)
-        return self.model.predict_proba(np.asarray(obs, self.observation_space.dtype))
+        x = np.asarray(obs, self.observation_space.dtype)
+        return self.model.predict_proba(self._standardized(x) if self.standardize else x)
+
+    def _standardized(self, x: np.ndarray, refresh: bool = False) -> np.ndarray:
+        """``(x - mean) / std`` by the stored examples' statistics (``refresh``: recompute)."""
+        if refresh or self.mean is None:
+            ex, _ = self.examples()
+            sd = ex.std(0)
+            self.mean, self.std = ex.mean(0), np.where(sd > 1e-6, sd, 1.0)
+        return ((x - self.mean) / self.std).astype(self.observation_space.dtype)
+
+    def _raw(self, x: np.ndarray) -> np.ndarray:
+        return (np.asarray(x) * self.std + self.mean).astype(self.observation_space.dtype)
 
 
 class StartInitiationLearner:
@@ -305,7 +340,10 @@ class StartInitiationLearner:
                     }
                 )
         if self.classifier is not None:
-            self.classifier.add(episode.next_observations, episode.success)
+            x = episode.next_observations
+            if self.classifier.label_start and episode.length:
+                x = np.concatenate([episode.observations[:1], x])
+            self.classifier.add(x, episode.success)
             if not self.in_gestation:
                 value_fn = self._value if self.method == "weighted" else None
                 out.update(

@@ -163,7 +163,14 @@ def test_known_answer_lever_scripted_controller() -> None:
         np.testing.assert_array_equal(
             e.next_observations, rollouts[e.start_index].next_observations
         )
-    res = run_scripted("lever", "binary", episodes=300, rollouts=rollouts, seed=0)
+    # with the reference's labelling (s_1..s_T, raw inputs) the refit classifier predicts
+    # every start negative here (measured: accuracy 0.69-0.70 = the all-negative rate, see
+    # docs/results-manipulation.md); labelling s_0 too and standardising the inputs passes
+    # (measured seeds 0 / 1: success 0.815 / 0.875, best accuracy 0.876 / 0.824)
+    kw = {"standardize": True, "label_start": True}
+    res = run_scripted(
+        "lever", "binary", episodes=300, rollouts=rollouts, seed=0, classifier_kwargs=kw
+    )
     assert res.success_rate(100, 300) > 0.6  # random: 78 / 250 = 0.312
     assert max(res.accuracy) > 0.8
     rnd = run_scripted("lever", "random", episodes=300, rollouts=rollouts, seed=0)

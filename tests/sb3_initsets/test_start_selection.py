@@ -197,6 +197,59 @@ def test_every_next_observation_is_labelled_with_the_outcome() -> None:
     assert not (x == ep_ok.observations[0]).all(axis=1).any()  # s_0 is not an example
 
 
+def test_label_start_adds_s0_to_the_trajectory_examples() -> None:
+    lrn = _learner("binary", classifier_kwargs={"label_start": True})
+    ep = _episode(0, 3, True, x0=2.0)
+    lrn.update(ep)
+    np.testing.assert_array_equal(
+        lrn.classifier.positives[0], np.concatenate([ep.observations[:1], ep.next_observations])
+    )
+
+
+def test_standardize_makes_the_refit_invariant_to_input_units() -> None:
+    """With standardised inputs, rescaling and shifting every observation dimension leaves
+    the refit's probabilities unchanged (same seed); without it they change."""
+    rng = np.random.default_rng(0)
+    box = spaces.Box(-np.inf, np.inf, (2,), np.float32)
+    goal = spaces.Box(-1, 1, (1,), np.float32)
+    trajs = [
+        (rng.normal(size=(6, 2)).astype(np.float32) + (1.0 if k % 2 else -1.0), k % 2 == 1)
+        for k in range(12)
+    ]
+    test = rng.normal(size=(20, 2)).astype(np.float32)
+    scale, shift = np.array([50.0, 0.02], np.float32), np.array([30.0, -4.0], np.float32)
+
+    def probs(standardize: bool, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        clf = TrajectoryClassifier(box, goal, standardize=standardize, seed=3)
+        for x, ok in trajs:
+            clf.add(x * a + b, ok)
+        clf.fit()
+        return clf.predict_proba(test * a + b)
+
+    one, zero = np.ones(2, np.float32), np.zeros(2, np.float32)
+    np.testing.assert_allclose(probs(True, one, zero), probs(True, scale, shift), atol=1e-4)
+    assert np.abs(probs(False, one, zero) - probs(False, scale, shift)).max() > 0.05
+
+
+def test_standardized_weighted_fit_gives_the_ivf_raw_observations() -> None:
+    seen: list[np.ndarray] = []
+    box = spaces.Box(-np.inf, np.inf, (2,), np.float32)
+    clf = TrajectoryClassifier(
+        box, spaces.Box(-1, 1, (1,), np.float32), reweight="both", standardize=True, seed=0
+    )
+    raw = [np.full((4, 2), 100.0 + k, np.float32) for k in range(4)]
+    for k, x in enumerate(raw):
+        clf.add(x, k % 2 == 0)
+
+    def value_fn(obs: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        seen.append(np.asarray(obs))
+        return np.full(len(obs), 0.5, np.float32)
+
+    clf.fit(value_fn, np.zeros(1, np.float32))
+    got = np.concatenate(seen)
+    assert got.min() >= 100.0 - 1e-3 and got.max() <= 103.0 + 1e-3
+
+
 def test_buffers_keep_the_last_100_trajectories_per_class() -> None:
     clf = TrajectoryClassifier(spaces.Box(-1e3, 1e3, (2,)), spaces.Box(0, 1, (1,)), seed=0)
     for k in range(105):

@@ -23,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from gym_options.errors import suggest
+from gym_options.errors import reject_unknown, suggest
 from gym_options.options import Option
 from gym_options.snapshots.base import Snapshot, SnapshotBackend
 
@@ -159,12 +159,7 @@ class OptionsDomain:
     ) -> tuple[Snapshot | None, int]:
         """Validate reset options; sample S0 uniformly when no start state is given."""
         if options:
-            unknown = [k for k in options if k not in RESET_OPTION_KEYS]
-            if unknown:
-                raise ValueError(
-                    f"Unknown reset option {unknown[0]!r}; supported: {list(RESET_OPTION_KEYS)}."
-                    f"{suggest(unknown[0], RESET_OPTION_KEYS)}"
-                )
+            reject_unknown(options, RESET_OPTION_KEYS, "reset option")
             if options.get("start_state") is not None:
                 return self.resolve_start_state(options["start_state"])
         if self.start_states:

@@ -27,6 +27,19 @@ def suggest(name: str, choices: Iterable[str]) -> str:
     return " Did you mean " + " or ".join(repr(c) for c in close) + "?"
 
 
+def reject_unknown(
+    names: Iterable[str], allowed: Iterable[str], what: str, accepts: str = "supported:"
+) -> None:
+    """Raise ValueError on the first of ``names`` not in ``allowed``, quoting them and any close
+    match: ``Unknown {what} 'x'; {accepts} [...].`` (e.g. reset options, view names)."""
+    allowed = list(allowed)
+    unknown = [k for k in names if k not in allowed]
+    if unknown:
+        raise ValueError(
+            f"Unknown {what} {unknown[0]!r}; {accepts} {allowed}.{suggest(unknown[0], allowed)}"
+        )
+
+
 def require(module: str, extra: str) -> ModuleType:
     """Import ``module`` or raise DependencyNotInstalled naming the pip extra that provides it.
 

@@ -19,7 +19,7 @@ import ctypes
 import ctypes.util
 import os
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,6 +34,7 @@ __all__ = [
     "View",
     "MujocoFrameRenderer",
     "check_render_mode",
+    "check_camera_name",
 ]
 
 #: the headless backends tried, in order.
@@ -141,6 +142,13 @@ def check_render_mode(render_mode: str | None, metadata: Mapping[str, Any]) -> N
     modes = list(metadata["render_modes"])
     if render_mode is not None and render_mode not in modes:
         raise ValueError(f"render_mode must be None or one of {modes}, got {render_mode!r}")
+
+
+def check_camera_name(camera_name: str, views: Sequence[str]) -> None:
+    """Refuse a ``camera_name`` that is not one of the env's ``views``, suggesting close ones."""
+    from gym_options.errors import reject_unknown
+
+    reject_unknown([camera_name], views, "camera_name", accepts="choose from")
 
 
 @dataclass(frozen=True)

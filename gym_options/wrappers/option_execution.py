@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from gym_options.domain import find_domain
-from gym_options.errors import suggest
+from gym_options.errors import reject_unknown, suggest
 from gym_options.wrappers.samplers import TaskSampler, make_sampler
 
 __all__ = ["OptionExecution"]
@@ -108,12 +108,7 @@ class OptionExecution(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
             super().reset(seed=seed)  # seeds the domain's np_random; real reset follows
             self.sampler.restart()
         options = options or {}
-        unknown = [k for k in options if k not in _RESET_KEYS]
-        if unknown:
-            raise ValueError(
-                f"Unknown reset option {unknown[0]!r}; OptionExecution accepts {list(_RESET_KEYS)}."
-                f"{suggest(unknown[0], _RESET_KEYS)}"
-            )
+        reject_unknown(options, _RESET_KEYS, "reset option", accepts="OptionExecution accepts")
         d = self.domain
         rng = d.np_random
         o, s = None, None

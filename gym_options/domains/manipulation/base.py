@@ -56,9 +56,14 @@ import numpy as np
 from gymnasium import spaces
 
 from gym_options.domain import OptionsDomain
-from gym_options.errors import require, suggest
+from gym_options.errors import require
 from gym_options.options import Option
-from gym_options.rendering import MujocoFrameRenderer, View, check_render_mode
+from gym_options.rendering import (
+    MujocoFrameRenderer,
+    View,
+    check_camera_name,
+    check_render_mode,
+)
 from gym_options.snapshots.base import Snapshot
 from gym_options.snapshots.robosuite import RobosuiteBackend, RobosuiteState
 
@@ -215,11 +220,7 @@ class ManipulationDomain(gym.Env, OptionsDomain):
         camera_name: str = "frontview",
     ) -> None:
         check_render_mode(render_mode, self.metadata)
-        if camera_name not in self.RENDER_VIEWS:
-            raise ValueError(
-                f"Unknown camera_name {camera_name!r}; choose from {list(self.RENDER_VIEWS)}."
-                f"{suggest(camera_name, self.RENDER_VIEWS)}"
-            )
+        check_camera_name(camera_name, self.RENDER_VIEWS)
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)):
             raise TypeError(f"horizon must be an int, got {horizon!r}")
         if horizon < 1:

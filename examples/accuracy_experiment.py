@@ -11,7 +11,6 @@ comparison (final initiation accuracy and true/predicted set size per method).
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,6 +18,8 @@ import torch
 
 from sb3_initsets.experiments.accuracy import AccuracyConfig, run_accuracy
 from sb3_initsets.experiments.plots import compare_runs
+
+from _common import run_from_command_line
 
 
 @dataclass
@@ -52,9 +53,4 @@ def main(cfg: Config) -> str:
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--episodes", type=int, default=Config.episodes)
-    p.add_argument("--out", default=Config.out)
-    p.add_argument("--threads", type=int, default=Config.threads)
-    a = p.parse_args()
-    main(Config(episodes=a.episodes, out=a.out, threads=a.threads))
+    run_from_command_line(main, Config, __doc__, "episodes", "out", "threads")

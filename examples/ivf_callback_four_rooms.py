@@ -23,18 +23,17 @@ only trivially here.
 
 from __future__ import annotations
 
-import argparse
-import time
 from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
-import torch
 from stable_baselines3 import DQN, HerReplayBuffer
 
 import gym_options  # noqa: F401  (registers InitSet-*)
 from sb3_initsets import IVFCallback
-from sb3_initsets.evaluation import start_state_success, start_state_values, value_error
+from sb3_initsets.evaluation import start_state_success, start_state_values
+
+from _common import print_ivf_table, print_timed, run_from_command_line, start
 
 
 @dataclass
@@ -52,8 +51,7 @@ class Config:
 
 
 def main(cfg: Config) -> dict[str, float]:
-    torch.set_num_threads(cfg.threads)
-    t0 = time.perf_counter()
+    t0 = start(cfg.threads)
     env = gym.make("InitSet-FourRooms-Symbolic-v0", horizon=cfg.horizon)
     model = DQN(
         "MultiInputPolicy",
@@ -72,25 +70,10 @@ def main(cfg: Config) -> dict[str, float]:
     success = start_state_success(model, env)  # [option, start state], 0/1 here (deterministic)
     values = start_state_values(ivf.ivf, env)  # V(s0, g_o) under the same greedy policy
     names = env.unwrapped.option_names
-    print(f"{'option':14s}{'MC success':>12s}{'mean V':>9s}{'MAE':>8s}")
-    for o, name in enumerate(names):
-        err = value_error(values[o], success[o])
-        print(f"{name:14s}{success[o].mean():>12.3f}{values[o].mean():>9.3f}{err:>8.3f}")
-    mae = value_error(values, success)
-    print(f"MAE over {success.size} (option, start state) pairs: {mae:.3f}")
-    # a constant 0 scores well when success is rare: the error on each outcome tells more
-    err = np.abs(values - success)
-    for label, mask in (("successful", success > 0.5), ("failed", success <= 0.5)):
-        if mask.any():
-            print(f"  on the {mask.sum()} {label} pairs: {err[mask].mean():.3f}")
-    print(f"{cfg.steps} steps, {ivf.ivf.n_updates} IVF updates, {time.perf_counter() - t0:.0f} s")
+    mae = print_ivf_table(names, success, values, width=14, by_outcome=True)
+    print_timed(f"{cfg.steps} steps, {ivf.ivf.n_updates} IVF updates", t0)
     return {"mae": mae, "success": float(success.mean()), "value": float(np.mean(values))}
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=Config.steps)
-    p.add_argument("--seed", type=int, default=Config.seed)
-    p.add_argument("--threads", type=int, default=Config.threads)
-    a = p.parse_args()
-    main(Config(steps=a.steps, seed=a.seed, threads=a.threads))
+    run_from_command_line(main, Config, __doc__, "steps", "seed", "threads")

@@ -34,17 +34,16 @@ the time input), 0.212 with ``IVFCallback(train_freq=8, ivf_kwargs={"loss": "bce
 
 from __future__ import annotations
 
-import argparse
-import time
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 from stable_baselines3 import TD3, HerReplayBuffer
 
 from sb3_initsets import IVFCallback
-from sb3_initsets.evaluation import start_state_success, start_state_values, value_error
+from sb3_initsets.evaluation import start_state_success, start_state_values
 from sb3_initsets.learners.toy_envs import make_point_mass
+
+from _common import print_ivf_table, print_timed, run_from_command_line, start
 
 
 @dataclass
@@ -62,8 +61,7 @@ class Config:
 
 
 def main(cfg: Config) -> dict[str, float]:
-    torch.set_num_threads(cfg.threads)
-    t0 = time.perf_counter()
+    t0 = start(cfg.threads)
     env = make_point_mass(horizon=cfg.horizon)  # gym.make("InitSet-ToyPointMass-v0", ...)
     model = TD3(
         "MultiInputPolicy",
@@ -79,25 +77,11 @@ def main(cfg: Config) -> dict[str, float]:
 
     success = start_state_success(model, env)
     values = start_state_values(ivf.ivf, env)  # min(Q1, Q2)(s0, g, actor(s0, g))
-    print(f"{'option':10s}{'MC success':>12s}{'mean V':>9s}{'MAE':>8s}")
-    for o, name in enumerate(env.unwrapped.option_names):
-        err = value_error(values[o], success[o])
-        print(f"{name:10s}{success[o].mean():>12.3f}{values[o].mean():>9.3f}{err:>8.3f}")
-    mae = value_error(values, success)
-    print(f"MAE over {success.size} (option, start state) pairs: {mae:.3f}")
-    # a constant 0 scores well when success is rare: the error on each outcome tells more
-    err = np.abs(values - success)
-    for label, mask in (("successful", success > 0.5), ("failed", success <= 0.5)):
-        if mask.any():
-            print(f"  on the {mask.sum()} {label} pairs: {err[mask].mean():.3f}")
-    print(f"{cfg.steps} steps, {ivf.ivf.n_updates} IVF updates, {time.perf_counter() - t0:.0f} s")
+    names = env.unwrapped.option_names
+    mae = print_ivf_table(names, success, values, width=10, by_outcome=True)
+    print_timed(f"{cfg.steps} steps, {ivf.ivf.n_updates} IVF updates", t0)
     return {"mae": mae, "success": float(success.mean()), "value": float(np.mean(values))}
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=Config.steps)
-    p.add_argument("--seed", type=int, default=Config.seed)
-    p.add_argument("--threads", type=int, default=Config.threads)
-    a = p.parse_args()
-    main(Config(steps=a.steps, seed=a.seed, threads=a.threads))
+    run_from_command_line(main, Config, __doc__, "steps", "seed", "threads")

@@ -26,18 +26,17 @@ option decisions; a 256-decision smoke run gave 1.00 / 2.80 (random) and 1.00 / 
 
 from __future__ import annotations
 
-import argparse
-import time
 from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
-import torch
 from sb3_contrib import MaskablePPO
 
 import gym_options  # noqa: F401  (registers InitSet-*)
 from gym_options import OptionsMDP
 from gym_options.domains.four_rooms import SIZE, FourRoomsEnv
+
+from _common import print_timed, run_from_command_line, start
 
 
 @dataclass
@@ -103,8 +102,7 @@ def evaluate(model: MaskablePPO | None, env: OptionsMDP, episodes: int) -> tuple
 
 
 def main(cfg: Config) -> dict[str, float]:
-    torch.set_num_threads(cfg.threads)
-    t0 = time.perf_counter()
+    t0 = start(cfg.threads)
     domain = gym.make("InitSet-FourRooms-Task-v0", horizon=cfg.horizon).unwrapped
     policy = ShortestPath(domain)
     env = OptionsMDP(
@@ -121,14 +119,9 @@ def main(cfg: Config) -> dict[str, float]:
     print(f"{'policy over options':24s}{'reaches task':>14s}{'decisions':>11s}")
     print(f"{'random (masked)':24s}{before[0]:>14.2f}{before[1]:>11.2f}")
     print(f"{'MaskablePPO':24s}{after[0]:>14.2f}{after[1]:>11.2f}")
-    print(f"{cfg.steps} option decisions of training, {time.perf_counter() - t0:.0f} s")
+    print_timed(f"{cfg.steps} option decisions of training", t0)
     return {"random": before[0], "trained": after[0], "decisions": after[1]}
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=Config.steps)
-    p.add_argument("--seed", type=int, default=Config.seed)
-    p.add_argument("--threads", type=int, default=Config.threads)
-    a = p.parse_args()
-    main(Config(steps=a.steps, seed=a.seed, threads=a.threads))
+    run_from_command_line(main, Config, __doc__, "steps", "seed", "threads")

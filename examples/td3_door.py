@@ -22,18 +22,17 @@ their mean absolute error, then the IVF update count and the wall time.
 
 from __future__ import annotations
 
-import argparse
-import time
 from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
-import torch
 from stable_baselines3 import TD3, HerReplayBuffer
 
 import gym_options  # noqa: F401  (registers InitSet-*; needs pip install "initsets[robosuite]")
 from sb3_initsets import IVFCallback
-from sb3_initsets.evaluation import start_state_success, start_state_values, value_error
+from sb3_initsets.evaluation import start_state_success, start_state_values
+
+from _common import print_ivf_table, print_timed, run_from_command_line, start
 
 
 @dataclass
@@ -53,8 +52,7 @@ class Config:
 
 
 def main(cfg: Config) -> dict[str, float]:
-    torch.set_num_threads(cfg.threads)
-    t0 = time.perf_counter()
+    t0 = start(cfg.threads)
     env = gym.make("InitSet-Door-v0", horizon=cfg.horizon)
     model = TD3(
         "MultiInputPolicy",
@@ -71,19 +69,10 @@ def main(cfg: Config) -> dict[str, float]:
     states = np.linspace(0, n_s0 - 1, cfg.n_eval_states).round().astype(int)
     success = start_state_success(model, env, start_states=states)
     values = start_state_values(ivf.ivf, env, start_states=states)
-    print(f"{'option':8s}{'MC success':>12s}{'mean V':>9s}{'MAE':>8s}")
-    for o, name in enumerate(env.unwrapped.option_names):
-        err = value_error(values[o], success[o])
-        print(f"{name:8s}{success[o].mean():>12.3f}{values[o].mean():>9.3f}{err:>8.3f}")
-    print(f"{cfg.steps} steps, {ivf.ivf.n_updates} IVF updates, {time.perf_counter() - t0:.0f} s")
-    return {"mae": value_error(values, success), "success": float(success.mean())}
+    mae = print_ivf_table(env.unwrapped.option_names, success, values, width=8, all_pairs=False)
+    print_timed(f"{cfg.steps} steps, {ivf.ivf.n_updates} IVF updates", t0)
+    return {"mae": mae, "success": float(success.mean())}
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=Config.steps)
-    p.add_argument("--horizon", type=int, default=Config.horizon)
-    p.add_argument("--seed", type=int, default=Config.seed)
-    p.add_argument("--threads", type=int, default=Config.threads)
-    a = p.parse_args()
-    main(Config(steps=a.steps, horizon=a.horizon, seed=a.seed, threads=a.threads))
+    run_from_command_line(main, Config, __doc__, "steps", "horizon", "seed", "threads")

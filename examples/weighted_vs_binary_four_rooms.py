@@ -18,18 +18,17 @@ it predicts, then the rollout count and wall time.
 
 from __future__ import annotations
 
-import argparse
-import time
 from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
-import torch
 from stable_baselines3 import DQN, HerReplayBuffer
 
 import gym_options  # noqa: F401  (registers InitSet-*)
 from sb3_initsets import InitiationClassifierCallback, IVFCallback
 from sb3_initsets.evaluation import start_state_success
+
+from _common import print_timed, run_from_command_line, start
 
 
 @dataclass
@@ -58,8 +57,7 @@ def start_observations(env: gym.Env) -> dict[str, np.ndarray]:
 
 
 def main(cfg: Config) -> dict[str, float]:
-    torch.set_num_threads(cfg.threads)
-    t0 = time.perf_counter()
+    t0 = start(cfg.threads)
     env = gym.make("InitSet-FourRooms-Symbolic-v0", horizon=cfg.horizon)
     model = DQN(
         "MultiInputPolicy",
@@ -89,14 +87,9 @@ def main(cfg: Config) -> dict[str, float]:
         acc = float((pred == success).mean())
         print(f"{name:12s}{acc:>10.3f}{pred.mean():>16.3f}")
         out[name] = acc
-    print(f"{cfg.steps} steps, {weighted.n_rollouts} rollouts, {time.perf_counter() - t0:.0f} s")
+    print_timed(f"{cfg.steps} steps, {weighted.n_rollouts} rollouts", t0)
     return out
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=Config.steps)
-    p.add_argument("--seed", type=int, default=Config.seed)
-    p.add_argument("--threads", type=int, default=Config.threads)
-    a = p.parse_args()
-    main(Config(steps=a.steps, seed=a.seed, threads=a.threads))
+    run_from_command_line(main, Config, __doc__, "steps", "seed", "threads")

@@ -27,12 +27,13 @@ ORDER = [
 HEADER = """# Examples
 
 Each script in `examples/` is one readable file with a `@dataclass` config, run end to end by
-the test suite on a tiny budget (`tests/test_examples.py`). Below: what each shows, how to run
-it, and its expected output at the default budget where it has been measured on the 2 shared
-CPU cores of the development machine (other jobs were running, so wall times are upper bounds;
-where a run has not been measured yet the entry says so and describes what it prints). Every
-example runs torch single-threaded (`--threads N` to change). This page is generated from the
-examples' docstrings by `python scripts/examples_page.py`.
+the test suite on a tiny budget (`tests/test_examples.py`); what they share (the command line,
+torch threads, timing and the IVF-versus-Monte-Carlo table) is in `examples/_common/`. Below:
+what each shows, how to run it, and its expected output at the default budget where it has been
+measured on the 2 shared CPU cores of the development machine (other jobs were running, so wall
+times are upper bounds; where a run has not been measured yet the entry says so and describes
+what it prints). Every example runs torch single-threaded (`--threads N` to change). This page
+is generated from the examples' docstrings by `python scripts/examples_page.py`.
 
 """
 

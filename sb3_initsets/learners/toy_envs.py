@@ -54,6 +54,7 @@ Examples:
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -66,7 +67,15 @@ from gym_options.options import Option
 from gym_options.registration import VIEW_REGISTRATION, ViewCreator
 from gym_options.snapshots.base import Snapshot
 
-__all__ = ["SlipperyChainEnv", "PointMassEnv", "make_chain", "make_point_mass", "TOY_ENV_IDS"]
+__all__ = [
+    "SlipperyChainEnv",
+    "PointMassEnv",
+    "make_chain",
+    "make_point_mass",
+    "TOY_ENV_IDS",
+    "ChainIVFErrors",
+    "chain_ivf_errors",
+]
 
 TOY_ENV_IDS = ("InitSet-ToyChain-v0", "InitSet-ToyPointMass-v0")
 
@@ -266,6 +275,87 @@ def make_chain(**kwargs: Any) -> gym.Env:
 def make_point_mass(**kwargs: Any) -> gym.Env:
     """``gym.make("InitSet-ToyPointMass-v0", **kwargs)`` (uniform option/start sampling)."""
     return gym.make(TOY_ENV_IDS[1], **kwargs)
+
+
+@dataclass
+class ChainIVFErrors:
+    """|error| of three value estimates against the exact ``V^pi``, one entry per (option, start
+    cell) pair of the chain (cells other than the pit and the option's goal, option-major)."""
+
+    learned: np.ndarray
+    """The IVF that :class:`~sb3_initsets.IVFCallback` learned."""
+    constant: np.ndarray
+    """A constant that knows the true mean of ``V^pi`` per option."""
+    untrained: np.ndarray
+    """A freshly initialised IVF (same seed)."""
+
+
+def chain_ivf_errors(
+    seed: int = 0,
+    steps: int = 2000,
+    ivf_kwargs: dict[str, Any] | None = None,
+    **callback_kwargs: Any,
+) -> ChainIVFErrors:
+    """Train an :class:`~sb3_initsets.IVFCallback` next to SB3's DQN on the slippery chain and
+    compare its IVF with the exact success probabilities of the model's greedy policy.
+
+    DQN never trains (``learning_starts`` beyond the run): it acts uniformly at random and its
+    greedy policy, the one the callback's IVF evaluates (``bootstrap="policy"``), stays fixed,
+    so :meth:`SlipperyChainEnv.success_probabilities` gives the IVF's target exactly. The chain
+    has 7 cells, slip 0.2 and horizon 30. ``ivf_kwargs`` update the IVF's settings (a (64,)
+    network, gamma 0.99, learning rate 3e-3, tau 0.05, batches of 64, seeded with ``seed`` like
+    the model) and ``callback_kwargs`` the callback's (``train_freq=1, gradient_steps=2``).
+    Used by ``tests/sb3_initsets/test_ivf_callback_learns.py`` and
+    ``scripts/calibrate_ivf_callback.py``.
+    """
+    from stable_baselines3 import DQN
+
+    from sb3_initsets.callbacks import IVFCallback
+    from sb3_initsets.learners.ivf import IVF
+
+    n_states = 7
+    defaults = {"net_arch": (64,), "gamma": 0.99, "learning_rate": 3e-3, "tau": 0.05}
+    ivf_kwargs = {**defaults, "batch_size": 64, "seed": seed, **(ivf_kwargs or {})}
+    gamma = ivf_kwargs["gamma"]
+    env = make_chain(n_states=n_states, slip=0.2, horizon=30)
+    model = DQN(
+        "MultiInputPolicy",
+        env,
+        policy_kwargs={"net_arch": [32]},
+        learning_starts=10**9,
+        buffer_size=5000,
+        seed=seed,
+    )
+    cb = IVFCallback(
+        ivf_kwargs=ivf_kwargs, **{"train_freq": 1, "gradient_steps": 2, **callback_kwargs}
+    )
+    model.learn(steps, callback=cb)
+    dom: SlipperyChainEnv = env.unwrapped
+
+    def states(onehot: np.ndarray) -> dict[str, np.ndarray]:
+        cell = onehot.argmax(1)
+        goal = (cell / (n_states - 1)).astype(np.float32)[:, None]
+        return {"observation": onehot, "achieved_goal": goal}
+
+    def policy(onehot: np.ndarray, goals: np.ndarray) -> np.ndarray:  # the model's greedy one
+        return cb.greedy_policy(states(onehot), np.asarray(goals, np.float32)).cpu().numpy()
+
+    truth = dom.success_probabilities(policy=policy, gamma=gamma)
+    eye = np.eye(n_states, dtype=np.float32)
+
+    def errors(ivf: Any) -> tuple[np.ndarray, np.ndarray]:
+        err, const = [], []
+        for k, option in enumerate(dom.options):
+            starts = [s for s in range(1, n_states) if s != option.info["cell"]]
+            goals = np.repeat(option.goal[None], len(starts), 0).astype(np.float32)
+            v = ivf.value(states(eye[starts]), goals, policy=cb.greedy_policy)
+            err.append(np.abs(v - truth[k, starts]))
+            const.append(np.abs(truth[k, starts].mean() - truth[k, starts]))
+        return np.concatenate(err), np.concatenate(const)
+
+    learned, constant = errors(cb.ivf)
+    untrained = IVF(cb.ivf.observation_space, cb.ivf.goal_space, cb.ivf.action_space, seed=seed)
+    return ChainIVFErrors(learned, constant, errors(untrained)[0])
 
 
 # gym.make returns the option-execution view (view settings pass through, see

@@ -20,6 +20,7 @@ prioritization, Sec. 3.4 importance sampling); Hessel et al., "Rainbow", AAAI 20
 
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -184,11 +185,12 @@ class _PrioritizedNStepMixin:
         if tree is None:
             return
         priorities = np.abs(np.asarray(priorities, dtype=np.float64).reshape(-1)) + self.eps
-        if not np.all(np.isfinite(priorities)):
+        largest = float(priorities.max())
+        if not largest < np.inf:  # a NaN makes the max NaN, an inf makes it inf
             raise ValueError(
                 f"Priorities must be finite, got {priorities[~np.isfinite(priorities)][0]}"
             )
-        self.max_priority = max(self.max_priority, float(priorities.max()))
+        self.max_priority = max(self.max_priority, largest)
         tree.update(indices, priorities**self.alpha)
 
     # -- sampling -----------------------------------------------------------------------------
@@ -196,6 +198,10 @@ class _PrioritizedNStepMixin:
     def _as_tensor(self, array: np.ndarray) -> th.Tensor:
         # Every array of a batch is already a fresh copy (fancy indexing or arithmetic), so the
         # tensor can share its memory: one copy per field instead of SB3's two.
+        # On the CPU that is from_numpy (the same shared memory as SB3's as_tensor, at a
+        # fraction of the per-call cost).
+        if self.device.type == "cpu" and isinstance(array, np.ndarray):  # type: ignore[attr-defined]
+            return th.from_numpy(array)
         return self.to_torch(array, copy=False)  # type: ignore[attr-defined]
 
     def _sample_slots(
@@ -290,26 +296,36 @@ class _PrioritizedNStepMixin:
             return rewards, discounts, dones.astype(np.float32), step_inds
 
         newest = (self.pos - 1) % self.buffer_size
-        window = (step_inds[:, None] + self._step_range[None, :]) % self.buffer_size  # (B, n)
+        window = step_inds[:, None] + self._step_range  # (B, n)
+        window %= self.buffer_size
         env_col = env_inds[:, None]
         dones_seq = self.dones[window, env_col]
         timeouts_seq = self.timeouts[window, env_col]
-        stops = (dones_seq > 0) | (timeouts_seq > 0) | (window == newest)
+        stops = np.logical_or(dones_seq, timeouts_seq)  # the flags are 0 or 1
+        stops |= window == newest
         stops[:, -1] = True  # a window never runs past n steps
         last = stops.argmax(axis=1)  # first stop, inclusive
-        mask = self._step_range[None, :] <= last[:, None]
+        mask = self._step_range <= last[:, None]
         rewards_seq = self._normalize_reward(self.rewards[window, env_col], env)  # type: ignore[attr-defined]
-        returns = (rewards_seq * self._step_discounts[None, :] * mask).sum(axis=1, keepdims=True)
-        discounts = (self.gamma ** (last + 1).astype(np.float32)).reshape(-1, 1).astype(np.float32)
+        returns = (rewards_seq * self._step_discounts * mask).sum(axis=1, keepdims=True)
+        discounts = _bootstrap_discounts(self.gamma, self.n_steps).take(last)[:, None]
         rows = np.arange(len(step_inds))
         last_slots = window[rows, last]
         final_dones = dones_seq[rows, last] * (1.0 - timeouts_seq[rows, last])
         return (
-            returns.astype(np.float32),
+            returns.astype(np.float32, copy=False),
             discounts,
-            final_dones.reshape(-1, 1).astype(np.float32),
+            final_dones.reshape(-1, 1).astype(np.float32, copy=False),
             last_slots,
         )
+
+
+@functools.lru_cache(maxsize=16)
+def _bootstrap_discounts(gamma: float, n_steps: int) -> np.ndarray:
+    """``gamma ** k`` in float32 for a window of ``k = 1 .. n_steps`` rewards (index ``k - 1``)."""
+    table = gamma ** np.arange(1, n_steps + 1, dtype=np.float32)
+    table.flags.writeable = False
+    return table
 
 
 class PrioritizedReplayBuffer(_PrioritizedNStepMixin, ReplayBuffer):

@@ -129,16 +129,20 @@ class SumTree:
         if indices.min() < 0 or indices.max() >= self.capacity:
             bad = indices[(indices < 0) | (indices >= self.capacity)][0]
             raise ValueError(f"SumTree index must be in [0, {self.capacity}), got {int(bad)}")
-        if not (np.all(np.isfinite(values)) and np.all(values >= 0)):
+        # min >= 0 and max < inf: both fail on a NaN, so this is "finite and >= 0"
+        if not (values.min() >= 0.0 and values.max() < np.inf):
             flat_values = np.broadcast_to(values, indices.shape)
             bad = flat_values[~np.isfinite(flat_values) | (flat_values < 0)][0]
             raise ValueError(f"SumTree values must be finite and >= 0, got {float(bad)}")
         self._sums[self.depth][indices] = values
         self._mins[self.depth][indices] = values
+        branching, add, minimum = self.branching, np.add.reduce, np.minimum.reduce
         for level in range(self.depth - 1, -1, -1):
-            indices = indices // self.branching
-            self._sums[level][indices] = self._sum_rows[level][indices].sum(axis=1)
-            self._mins[level][indices] = self._min_rows[level][indices].min(axis=1)
+            indices = indices // branching
+            self._sums[level][indices] = add(self._sum_rows[level].take(indices, axis=0), axis=1)
+            self._mins[level][indices] = minimum(
+                self._min_rows[level].take(indices, axis=0), axis=1
+            )
 
     def find_prefix_sum(self, values: np.ndarray) -> np.ndarray:
         """For each ``u`` in ``values``, the leaf ``j`` with ``cumsum[j-1] <= u < cumsum[j]``.
@@ -152,18 +156,25 @@ class SumTree:
         """
         if not self._sums[0][0] > 0:
             raise ValueError(f"Cannot sample from a SumTree whose total is {self.total}")
-        remaining = np.asarray(values, dtype=np.float64).reshape(-1, 1).copy()
-        nodes = np.zeros(remaining.shape[0], dtype=np.int64)
-        row_starts = np.arange(remaining.shape[0]) * self.branching
-        last_child = self.branching - 1
-        for level in range(self.depth):
-            children = self._sum_rows[level][nodes]  # (k, branching)
-            cumulative = np.cumsum(children, axis=1)
+        remaining = np.array(values, dtype=np.float64).reshape(-1)  # a copy, updated in place
+        k, branching = remaining.shape[0], self.branching
+        target = remaining[:, None]  # a view: follows the in-place updates
+        nodes = np.zeros(k, dtype=np.int64)
+        row_starts = np.arange(0, k * branching, branching)
+        for rows in self._sum_rows[: self.depth]:
+            children = rows.take(nodes, axis=0)  # (k, branching)
+            cumulative = np.add.accumulate(children, axis=1)
             # first child whose cumulative sum exceeds the target (zero-mass children are
-            # skipped automatically); clamped in case rounding put the target past the end
-            choice = np.minimum((cumulative <= remaining).sum(axis=1), last_child)
-            remaining -= (cumulative - children).reshape(-1)[row_starts + choice][:, None]
-            nodes = nodes * self.branching + choice
+            # skipped automatically); the last child if none does (rounding put the target
+            # past the end). The cumulative sums never decrease, so this is the count of
+            # children whose cumulative sum is <= the target, capped at branching - 1.
+            past = cumulative > target
+            past[:, -1] = True
+            choice = past.argmax(axis=1)
+            flat = row_starts + choice
+            remaining -= cumulative.ravel().take(flat) - children.ravel().take(flat)
+            nodes *= branching
+            nodes += choice
         empty = self._sums[self.depth][nodes] <= 0
         if empty.any():
             # Only after a rounding overshoot into trailing empty leaves: map those targets to

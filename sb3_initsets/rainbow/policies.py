@@ -310,6 +310,9 @@ class RainbowNetwork(BasePolicy):
         self._noisy_layers = [m for m in self.modules() if isinstance(m, NoisyLinear)]
         noise_size = sum(m.in_features + m.out_features for m in self._noisy_layers)
         self.register_buffer("noise", th.zeros(noise_size), persistent=False)
+        self._noise_views: (
+            tuple[th.Tensor, list[tuple[NoisyLinear, th.Tensor, th.Tensor]]] | None
+        ) = None
         self.reset_noise()
 
     def forward(
@@ -326,8 +329,12 @@ class RainbowNetwork(BasePolicy):
         features = self.extract_features(obs, self.features_extractor)
         out = self.head(features, use_noise, per_sample_noise)
         if self.dueling:
-            # [V, A_1..A_n] -> V + A_a - mean(A) is linear: one batched matmul (see __init__)
-            out = th.matmul(self.dueling_combination, out.view(-1, self.n_actions + 1, self.n_out))
+            # [V, A_1..A_n] -> V + A_a - mean(A) is linear: one batched matmul (see __init__);
+            # bmm with the matrix expanded over the batch is what th.matmul runs for these
+            # shapes, minus its reshapes (and their autograd nodes)
+            streams = out.view(-1, self.n_actions + 1, self.n_out)
+            combination = self.dueling_combination
+            out = th.bmm(combination.expand(streams.shape[0], *combination.shape), streams)
         else:
             out = out.view(-1, self.n_actions, self.n_out)
         return out if self.distributional else out.squeeze(-1)
@@ -347,18 +354,37 @@ class RainbowNetwork(BasePolicy):
     def reset_noise(self) -> None:
         """Resample the noise of every :class:`NoisyLinear` in the head (no-op if not noisy).
 
-        One ``randn`` call draws the noise of all layers at once."""
+        One ``randn`` call draws the noise of all layers at once, scaled in place; the layers
+        hold views of that buffer, so after the first call they are only told that it changed."""
         if not self._noisy_layers:
             return
         noise = self._buffers["noise"]
         assert noise is not None
         noise.normal_()
-        noise.copy_(_scale_noise(noise))
-        start = 0
+        sign = noise.sign()
+        noise.abs_().sqrt_().mul_(sign)  # f(x) = sign(x) sqrt(|x|), as _scale_noise
+        views = self._noise_views
+        if (
+            views is not None
+            and views[0] is noise
+            and all(
+                layer._buffers["eps_in"] is eps_in and layer._buffers["eps_out"] is eps_out
+                for layer, eps_in, eps_out in views[1]
+            )
+        ):
+            for layer in self._noisy_layers:
+                layer._cache["noise_version"] += 1
+            return
+        start, held = 0, []
         for layer in self._noisy_layers:
             mid, end = start + layer.in_features, start + layer.in_features + layer.out_features
-            layer.set_noise(noise[start:mid], noise[mid:end])
+            eps_in, eps_out = noise[start:mid], noise[mid:end]
+            layer.set_noise(eps_in, eps_out)
+            held.append((layer, eps_in, eps_out))
             start = end
+        # (buffer, [(layer, its views)]): a .to(), a layer's own reset_noise or set_noise
+        # replaces one of these tensors, and the views are then handed out again
+        self._noise_views = (noise, held)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
         # deterministic=True acts greedily w.r.t. the mean (noise-free) network

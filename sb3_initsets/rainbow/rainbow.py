@@ -69,6 +69,8 @@ def categorical_projection(
     dones: th.Tensor,
     discounts: th.Tensor | float,
     support: th.Tensor,
+    *,
+    bounds: tuple[float, float] | None = None,
 ) -> th.Tensor:
     """Project ``r + discount * (1 - done) * z`` (with probabilities ``next_probs``) onto ``support``.
 
@@ -81,6 +83,8 @@ def categorical_projection(
     :param dones: 1 where the episode terminated, shape ``(batch, 1)``.
     :param discounts: bootstrap discounts, shape ``(batch, 1)`` or a float.
     :param support: evenly spaced atoms ``v_min ... v_max``, shape ``(n_atoms,)``.
+    :param bounds: ``(float(support[0]), float(support[-1]))`` if the caller has them already
+        (saves reading two scalars out of the tensor on every call).
     :return: projected probabilities, shape ``(batch, n_atoms)``; rows sum to the input rows.
 
     Examples:
@@ -91,21 +95,130 @@ def categorical_projection(
         tensor([[0.1000, 0.2500, 0.6500]])
     """
     batch_size, n_atoms = next_probs.shape
-    v_min, v_max = float(support[0]), float(support[-1])
+    v_min, v_max = bounds if bounds is not None else (float(support[0]), float(support[-1]))
     delta_z = (v_max - v_min) / (n_atoms - 1)
     target_z = rewards + (1.0 - dones) * discounts * support.unsqueeze(0)
     # clipping Tz to [v_min, v_max] is clipping b to [0, n_atoms - 1]
     b = ((target_z - v_min) / delta_z).clamp_(0, n_atoms - 1)
     lower = b.floor()
-    upper = b.ceil()
-    # When b is integral lower == upper and both weights below are 0: give the lower atom all of it
-    lower_weight = next_probs * (upper - b + (lower == upper).to(b.dtype))
+    # The upper neighbour is taken as lower + 1 even when b is integral: the lower atom's weight
+    # (lower + 1) - b is then exactly 1 and the upper one's, b - lower, exactly 0 (a zero added
+    # one slot to the right, into a padding slot past the last row), so each atom keeps all its
+    # mass without a ceil/equality test; for non-integral b, lower + 1 is ceil(b) exactly.
+    lower_weight = next_probs * ((lower + 1.0) - b)
     upper_weight = next_probs * (b - lower)
-    offset = (th.arange(batch_size, device=next_probs.device) * n_atoms).unsqueeze(1)
-    projected = th.zeros(batch_size * n_atoms, dtype=next_probs.dtype, device=next_probs.device)
-    projected.index_add_(0, (lower.long() + offset).view(-1), lower_weight.view(-1))
-    projected.index_add_(0, (upper.long() + offset).view(-1), upper_weight.view(-1))
-    return projected.view(batch_size, n_atoms)
+    flat_lower = (lower.long() + _row_offsets(batch_size, n_atoms, next_probs.device)).view(-1)
+    projected = th.zeros(batch_size * n_atoms + 1, dtype=next_probs.dtype, device=next_probs.device)
+    projected.index_add_(0, flat_lower, lower_weight.view(-1))
+    projected.index_add_(0, flat_lower + 1, upper_weight.view(-1))
+    return projected[:-1].view(batch_size, n_atoms)
+
+
+_ROW_OFFSETS: dict[tuple[int, int, th.device], th.Tensor] = {}
+
+
+def _row_offsets(rows: int, width: int, device: th.device) -> th.Tensor:
+    """``arange(rows)[:, None] * width`` (flat index of each row's first element), cached."""
+    key = (rows, width, device)
+    offsets = _ROW_OFFSETS.get(key)
+    if offsets is None:
+        if len(_ROW_OFFSETS) > 64:
+            _ROW_OFFSETS.clear()
+        offsets = _ROW_OFFSETS[key] = (th.arange(rows, device=device) * width).unsqueeze(1)
+    return offsets
+
+
+class _FusedAdamStep:
+    """``optimizer.step()`` for a plain fused ``torch.optim.Adam``, minus the per-call overhead.
+
+    ``Adam.step`` spends most of its time on a network this small in bookkeeping: hooks and
+    profiler ranges, re-reading the state of every tensor, regrouping the tensors by device and
+    dtype. This calls the kernel ``Adam.step`` ends in (``torch._fused_adam_`` after
+    ``_foreach_add_`` on the step counts) with the same tensors and settings, so the update is
+    identical. Used only for one parameter group with ``fused=True`` and none of AMSGrad,
+    ``maximize``, ``capturable``, ``differentiable``, decoupled weight decay, tensor-valued
+    ``lr``/betas, a grad scaler, step hooks or a patched ``step`` (an LR scheduler); any other
+    optimizer, and any step where a tensor has no gradient or no state yet (the first one),
+    goes through ``optimizer.step()``.
+    """
+
+    def __init__(self, optimizer: th.optim.Optimizer) -> None:
+        self.optimizer = optimizer
+        self.params: list[th.Tensor] | None = self._params_if_plain(optimizer)
+        self.state: tuple[list[th.Tensor], list[th.Tensor], list[th.Tensor]] | None = None
+
+    @staticmethod
+    def _params_if_plain(optimizer: th.optim.Optimizer) -> list[th.Tensor] | None:
+        from torch.optim import optimizer as optim_module
+
+        if (
+            type(optimizer) is not th.optim.Adam
+            or not hasattr(th, "_fused_adam_")
+            or "step" in vars(optimizer)
+            or len(optimizer.param_groups) != 1
+            or optimizer._optimizer_step_pre_hooks
+            or optimizer._optimizer_step_post_hooks
+            or getattr(optim_module, "_global_optimizer_pre_hooks", True)
+            or getattr(optim_module, "_global_optimizer_post_hooks", True)
+            or getattr(optimizer, "grad_scale", None) is not None
+            or getattr(optimizer, "found_inf", None) is not None
+        ):
+            return None
+        group = optimizer.param_groups[0]
+        flags = ("amsgrad", "maximize", "capturable", "differentiable", "decoupled_weight_decay")
+        if group.get("fused") is not True or any(group.get(k, False) for k in flags):
+            return None
+        if not all(isinstance(v, float) for v in (group["lr"], *group["betas"])):
+            return None
+        params = list(group["params"])
+        if not params or any(
+            p.device != params[0].device or p.dtype != params[0].dtype or p.is_complex()
+            for p in params
+        ):
+            return None
+        return params
+
+    def step(self) -> None:
+        params = self.params
+        if params is None:
+            self.optimizer.step()
+            return
+        grads = [p.grad for p in params]
+        if any(g is None for g in grads):
+            self.optimizer.step()
+            return
+        if self.state is None:
+            states = [self.optimizer.state.get(p) for p in params]
+            if not all(states):
+                self.optimizer.step()  # creates the state
+                return
+            self.state = (
+                [s["exp_avg"] for s in states],  # type: ignore[index]
+                [s["exp_avg_sq"] for s in states],  # type: ignore[index]
+                [s["step"] for s in states],  # type: ignore[index]
+            )
+        exp_avgs, exp_avg_sqs, steps = self.state
+        group = self.optimizer.param_groups[0]
+        beta1, beta2 = group["betas"]
+        with th.no_grad():
+            th._foreach_add_(steps, 1)
+            th._fused_adam_(
+                params,
+                grads,
+                exp_avgs,
+                exp_avg_sqs,
+                [],
+                steps,
+                lr=group["lr"],
+                beta1=beta1,
+                beta2=beta2,
+                weight_decay=group["weight_decay"],
+                eps=group["eps"],
+                amsgrad=False,
+                maximize=False,
+                grad_scale=None,
+                found_inf=None,
+            )
 
 
 def _cat_obs(a: Any, b: Any) -> Any:
@@ -488,76 +601,101 @@ class RainbowDQN(OffPolicyAlgorithm):
 
     def train(self, gradient_steps: int, batch_size: int = 32) -> None:
         self.policy.set_training_mode(True)
-        self._update_learning_rate(self.policy.optimizer)
-        assert self.replay_buffer is not None
-        prioritized_buffer = isinstance(self.replay_buffer, _PRIORITIZED_BUFFERS)
+        optimizer = self.policy.optimizer
+        self._update_learning_rate(optimizer)
+        replay_buffer = self.replay_buffer
+        assert replay_buffer is not None
+        prioritized_buffer = isinstance(replay_buffer, _PRIORITIZED_BUFFERS)
+        update_priorities = prioritized_buffer and self.prioritized_replay
         beta = self.beta_schedule(self._current_progress_remaining)
+        q_net, q_net_target = self.q_net, self.q_net_target
+        n_actions = q_net.n_actions
+        support = q_net_target.support
+        bounds = (float(support[0]), float(support[-1])) if self.distributional else None
+        # zero_grad() is "set every optimised tensor's .grad to None"; done here without its
+        # per-call bookkeeping, unless the optimizer brings its own zero_grad
+        zero_grad = type(optimizer).zero_grad is not th.optim.Optimizer.zero_grad
+        optimized = [p for group in optimizer.param_groups for p in group["params"]]
+        optimizer_step = _FusedAdamStep(optimizer).step
 
-        losses = th.zeros(gradient_steps)
-        for step in range(gradient_steps):
+        losses = []
+        for _ in range(gradient_steps):
             if self.noisy:
                 self.policy.reset_noise()
             if prioritized_buffer:
-                data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env, beta=beta)  # type: ignore[call-arg]
+                data = replay_buffer.sample(batch_size, env=self._vec_normalize_env, beta=beta)  # type: ignore[call-arg]
             else:
-                data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+                data = replay_buffer.sample(batch_size, env=self._vec_normalize_env)
             discounts = data.discounts if data.discounts is not None else self.gamma
             actions = data.actions.long().reshape(-1)
-            rows = th.arange(actions.shape[0], device=actions.device)
-
             n_batch = actions.shape[0]
+            # out[i, a_i] is row i * A + a_i of out flattened over (batch, action): one
+            # index_select (and one backward node) instead of advanced indexing
+            row_offsets = _row_offsets(n_batch, n_actions, actions.device).view(-1)
+
             if self.double_q:
                 # one online forward for s and s' together (same noise draw): rows of s' carry
                 # no loss, so they cost no gradient, and the op count of a forward is saved
-                both = self.q_net(_cat_obs(data.observations, data.next_observations))
-                current_out = both[:n_batch]
+                both = q_net(_cat_obs(data.observations, data.next_observations))
+                current = both.flatten(0, 1).index_select(0, actions + row_offsets)
             else:
-                current_out = self.q_net(data.observations)
+                current = (
+                    q_net(data.observations).flatten(0, 1).index_select(0, actions + row_offsets)
+                )
             with th.no_grad():
-                target_out = self.q_net_target(data.next_observations)
+                target_out = q_net_target(data.next_observations)
                 if self.double_q:
                     # the online net picks the next action, the target net evaluates it
-                    next_actions = self.q_net.to_q_values(both[n_batch:].detach()).argmax(dim=1)
+                    next_actions = q_net.to_q_values(both[n_batch:].detach()).argmax(dim=1)
                 else:
-                    next_actions = self.q_net_target.to_q_values(target_out).argmax(dim=1)
+                    next_actions = q_net_target.to_q_values(target_out).argmax(dim=1)
+                next_out = target_out.flatten(0, 1).index_select(0, next_actions + row_offsets)
                 if self.distributional:
-                    next_probs = F.softmax(target_out[rows, next_actions], dim=-1)
                     target = categorical_projection(
-                        next_probs, data.rewards, data.dones, discounts, self.q_net_target.support
+                        F.softmax(next_out, dim=-1),
+                        data.rewards,
+                        data.dones,
+                        discounts,
+                        support,
+                        bounds=bounds,
                     )
                 else:
-                    next_q = target_out[rows, next_actions].reshape(-1, 1)
+                    next_q = next_out.reshape(-1, 1)
                     target = data.rewards + (1.0 - data.dones) * discounts * next_q
 
             if self.distributional:
-                log_probs = F.log_softmax(current_out[rows, actions], dim=-1)
+                log_probs = F.log_softmax(current, dim=-1)
                 # KL(target || current); its gradient is the cross-entropy's, and it is the
                 # priority Rainbow uses (Hessel et al., Sec. "Prioritized replay")
                 per_sample = (th.special.xlogy(target, target) - target * log_probs).sum(dim=-1)
                 priorities = per_sample.detach()
             else:
-                current_q = current_out[rows, actions].reshape(-1, 1)
+                current_q = current.reshape(-1, 1)
                 per_sample = F.smooth_l1_loss(current_q, target, reduction="none").reshape(-1)
                 priorities = (current_q - target).detach().abs().reshape(-1)
 
             weights = getattr(data, "weights", None)
             loss = (per_sample * weights).mean() if weights is not None else per_sample.mean()
-            losses[step] = loss.detach()
+            losses.append(loss.detach())
 
-            self.policy.optimizer.zero_grad()
+            if zero_grad:
+                optimizer.zero_grad()
+            else:
+                for p in optimized:
+                    p.grad = None
             loss.backward()
             if self.max_grad_norm is not None:
                 th.nn.utils.clip_grad_norm_(
                     self._online_parameters, self.max_grad_norm, foreach=self._clip_foreach or None
                 )
-            self.policy.optimizer.step()
+            optimizer_step()
 
-            if prioritized_buffer and self.prioritized_replay:
-                self.replay_buffer.update_priorities(data.indices, priorities.cpu().numpy())  # type: ignore[union-attr]
+            if update_priorities:
+                replay_buffer.update_priorities(data.indices, priorities.cpu().numpy())  # type: ignore[union-attr]
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/loss", float(losses.mean()))
+        self.logger.record("train/loss", float(th.stack(losses).mean()) if losses else float("nan"))
         if self.prioritized_replay:
             self.logger.record("train/prioritized_beta", beta)
 

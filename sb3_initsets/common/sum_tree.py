@@ -137,12 +137,15 @@ class SumTree:
         self._sums[self.depth][indices] = values
         self._mins[self.depth][indices] = values
         branching, add, minimum = self.branching, np.add.reduce, np.minimum.reduce
-        for level in range(self.depth - 1, -1, -1):
+        for level in range(self.depth - 1, 0, -1):
             indices = indices // branching
             self._sums[level][indices] = add(self._sum_rows[level].take(indices, axis=0), axis=1)
             self._mins[level][indices] = minimum(
                 self._min_rows[level].take(indices, axis=0), axis=1
             )
+        if self.depth > 0:  # the root: its one row of children, reduced the same way
+            self._sums[0][0] = add(self._sums[1])
+            self._mins[0][0] = minimum(self._mins[1])
 
     def find_prefix_sum(self, values: np.ndarray) -> np.ndarray:
         """For each ``u`` in ``values``, the leaf ``j`` with ``cumsum[j-1] <= u < cumsum[j]``.
@@ -158,21 +161,28 @@ class SumTree:
             raise ValueError(f"Cannot sample from a SumTree whose total is {self.total}")
         remaining = np.array(values, dtype=np.float64).reshape(-1)  # a copy, updated in place
         k, branching = remaining.shape[0], self.branching
+        if self.depth == 0:
+            return np.zeros(k, dtype=np.int64)
+        # The child chosen at each level is the first whose cumulative sum exceeds the target
+        # (zero-mass children are skipped automatically), or the last child if none does
+        # (rounding put the target past the end); the target then drops by the mass of the
+        # children left of it. Cumulative sums never decrease, so "first exceeding" is the
+        # count of those <= the target (a searchsorted, or an argmax of "exceeds").
+        # Level 0: every target starts at the root, whose children are one row for all.
+        root_children = self._sums[1]
+        cumulative = np.add.accumulate(root_children)
+        choice = np.minimum(np.searchsorted(cumulative, remaining, side="right"), branching - 1)
+        remaining -= (cumulative - root_children).take(choice)
+        nodes = choice
         target = remaining[:, None]  # a view: follows the in-place updates
-        nodes = np.zeros(k, dtype=np.int64)
         row_starts = np.arange(0, k * branching, branching)
-        for rows in self._sum_rows[: self.depth]:
+        for rows in self._sum_rows[1 : self.depth]:
             children = rows.take(nodes, axis=0)  # (k, branching)
             cumulative = np.add.accumulate(children, axis=1)
-            # first child whose cumulative sum exceeds the target (zero-mass children are
-            # skipped automatically); the last child if none does (rounding put the target
-            # past the end). The cumulative sums never decrease, so this is the count of
-            # children whose cumulative sum is <= the target, capped at branching - 1.
             past = cumulative > target
             past[:, -1] = True
             choice = past.argmax(axis=1)
-            flat = row_starts + choice
-            remaining -= cumulative.ravel().take(flat) - children.ravel().take(flat)
+            remaining -= (cumulative - children).ravel().take(row_starts + choice)
             nodes *= branching
             nodes += choice
         empty = self._sums[self.depth][nodes] <= 0

@@ -135,7 +135,8 @@ class _FusedAdamStep:
     profiler ranges, re-reading the state of every tensor, regrouping the tensors by device and
     dtype. This calls the kernel ``Adam.step`` ends in (``torch._fused_adam_`` after
     ``_foreach_add_`` on the step counts) with the same tensors and settings, so the update is
-    identical. Used only for one parameter group with ``fused=True`` and none of AMSGrad,
+    identical; the per-tensor step counts (equal values) are made views of one tensor, counted
+    up by one ``add_`` instead of one op per tensor. Used only for one parameter group with ``fused=True`` and none of AMSGrad,
     ``maximize``, ``capturable``, ``differentiable``, decoupled weight decay, tensor-valued
     ``lr``/betas, a grad scaler, step hooks or a patched ``step`` (an LR scheduler); any other
     optimizer, and any step where a tensor has no gradient or no state yet (the first one),
@@ -178,6 +179,29 @@ class _FusedAdamStep:
             return None
         return params
 
+    @staticmethod
+    def _steps_as_views(states: list[dict[str, Any]]) -> tuple[th.Tensor, list[th.Tensor]]:
+        """Make every ``state["step"]`` a view of one 1-D tensor (values kept), so that one
+        ``add_`` counts the step for all tensors; return that tensor and the views."""
+        steps = [s["step"] for s in states]
+        flat = steps[0]._base
+        if not (
+            flat is not None
+            and flat.dim() == 1
+            and flat.shape[0] == len(steps)
+            and all(
+                st._base is flat
+                and st.dim() == 0
+                and st.storage_offset() == flat.storage_offset() + i * flat.stride(0)
+                for i, st in enumerate(steps)
+            )
+        ):
+            with th.no_grad():
+                flat = th.stack([st.detach() for st in steps])
+            for i, s in enumerate(states):
+                s["step"] = flat[i]
+        return flat, [s["step"] for s in states]
+
     def step(self) -> None:
         params = self.params
         if params is None:
@@ -195,13 +219,13 @@ class _FusedAdamStep:
             self.state = (
                 [s["exp_avg"] for s in states],  # type: ignore[index]
                 [s["exp_avg_sq"] for s in states],  # type: ignore[index]
-                [s["step"] for s in states],  # type: ignore[index]
+                self._steps_as_views(states),  # type: ignore[arg-type]
             )
-        exp_avgs, exp_avg_sqs, steps = self.state
+        exp_avgs, exp_avg_sqs, (all_steps, steps) = self.state
         group = self.optimizer.param_groups[0]
         beta1, beta2 = group["betas"]
         with th.no_grad():
-            th._foreach_add_(steps, 1)
+            all_steps.add_(1)  # every tensor's step count, as _foreach_add_(steps, 1) would
             th._fused_adam_(
                 params,
                 grads,

@@ -198,11 +198,15 @@ class _PrioritizedNStepMixin:
     def _as_tensor(self, array: np.ndarray) -> th.Tensor:
         # Every array of a batch is already a fresh copy (fancy indexing or arithmetic), so the
         # tensor can share its memory: one copy per field instead of SB3's two.
-        # On the CPU that is from_numpy (the same shared memory as SB3's as_tensor, at a
-        # fraction of the per-call cost).
-        if self.device.type == "cpu" and isinstance(array, np.ndarray):  # type: ignore[attr-defined]
-            return th.from_numpy(array)
         return self.to_torch(array, copy=False)  # type: ignore[attr-defined]
+
+    def _tensor_maker(self) -> Any:
+        """``_as_tensor``, or on the CPU ``th.from_numpy`` (the same shared memory as SB3's
+        ``as_tensor``, at a fraction of the per-call cost: every field of a batch is a fresh
+        ndarray)."""
+        if self.device.type == "cpu":  # type: ignore[attr-defined]
+            return th.from_numpy
+        return self._as_tensor
 
     def _sample_slots(
         self, batch_size: int, beta: float
@@ -412,18 +416,19 @@ class PrioritizedReplayBuffer(_PrioritizedNStepMixin, ReplayBuffer):
             batch_inds, env_indices, weights, flat_indices
         )
         returns, discounts, dones, last = self._n_step_targets(batch_inds, env_indices, env)
+        as_tensor = self._tensor_maker()
         return PrioritizedReplayBufferSamples(
-            observations=self._as_tensor(
+            observations=as_tensor(
                 self._normalize_obs(self.observations[batch_inds, env_indices], env)
             ),  # type: ignore[arg-type]
-            actions=self._as_tensor(self.actions[batch_inds, env_indices]),
-            next_observations=self._as_tensor(
+            actions=as_tensor(self.actions[batch_inds, env_indices]),
+            next_observations=as_tensor(
                 self._normalize_obs(self.next_observations[last, env_indices], env)
             ),  # type: ignore[arg-type]
-            dones=self._as_tensor(dones),
-            rewards=self._as_tensor(returns),
-            discounts=self._as_tensor(discounts),
-            weights=self._as_tensor(weights),
+            dones=as_tensor(dones),
+            rewards=as_tensor(returns),
+            discounts=as_tensor(discounts),
+            weights=as_tensor(weights),
             indices=flat_indices,
         )
 
@@ -494,13 +499,14 @@ class DictPrioritizedReplayBuffer(_PrioritizedNStepMixin, DictReplayBuffer):
             {k: v[last, env_indices] for k, v in self.next_observations.items()}, env
         )
         assert isinstance(obs, dict) and isinstance(next_obs, dict)
+        as_tensor = self._tensor_maker()
         return DictPrioritizedReplayBufferSamples(
-            observations={k: self._as_tensor(v) for k, v in obs.items()},
-            actions=self._as_tensor(self.actions[batch_inds, env_indices]),
-            next_observations={k: self._as_tensor(v) for k, v in next_obs.items()},
-            dones=self._as_tensor(dones),
-            rewards=self._as_tensor(returns),
-            discounts=self._as_tensor(discounts),
-            weights=self._as_tensor(weights),
+            observations={k: as_tensor(v) for k, v in obs.items()},
+            actions=as_tensor(self.actions[batch_inds, env_indices]),
+            next_observations={k: as_tensor(v) for k, v in next_obs.items()},
+            dones=as_tensor(dones),
+            rewards=as_tensor(returns),
+            discounts=as_tensor(discounts),
+            weights=as_tensor(weights),
             indices=flat_indices,
         )

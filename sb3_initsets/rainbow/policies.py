@@ -364,17 +364,14 @@ class RainbowNetwork(BasePolicy):
         sign = noise.sign()
         noise.abs_().sqrt_().mul_(sign)  # f(x) = sign(x) sqrt(|x|), as _scale_noise
         views = self._noise_views
-        if (
-            views is not None
-            and views[0] is noise
-            and all(
-                layer._buffers["eps_in"] is eps_in and layer._buffers["eps_out"] is eps_out
-                for layer, eps_in, eps_out in views[1]
-            )
-        ):
-            for layer in self._noisy_layers:
+        if views is not None and views[0] is noise:
+            for layer, eps_in, eps_out in views[1]:
+                buffers = layer._buffers
+                if buffers["eps_in"] is not eps_in or buffers["eps_out"] is not eps_out:
+                    break  # (a layer told twice that its noise changed is harmless)
                 layer._cache["noise_version"] += 1
-            return
+            else:
+                return
         start, held = 0, []
         for layer in self._noisy_layers:
             mid, end = start + layer.in_features, start + layer.in_features + layer.out_features

@@ -105,8 +105,11 @@ def categorical_projection(
     # (lower + 1) - b is then exactly 1 and the upper one's, b - lower, exactly 0 (a zero added
     # one slot to the right, into a padding slot past the last row), so each atom keeps all its
     # mass without a ceil/equality test; for non-integral b, lower + 1 is ceil(b) exactly.
-    lower_weight = next_probs * ((lower + 1.0) - b)
-    upper_weight = next_probs * (b - lower)
+    # With 0 <= b <= n_atoms - 1 both differences are exact (Sterbenz), so (lower + 1) - b is
+    # 1 - (b - lower) to the bit.
+    upper_fraction = b - lower
+    lower_weight = next_probs * (1.0 - upper_fraction)
+    upper_weight = next_probs * upper_fraction
     flat_lower = (lower.long() + _row_offsets(batch_size, n_atoms, next_probs.device)).view(-1)
     projected = th.zeros(batch_size * n_atoms + 1, dtype=next_probs.dtype, device=next_probs.device)
     projected.index_add_(0, flat_lower, lower_weight.view(-1))
@@ -224,7 +227,9 @@ class _FusedAdamStep:
         exp_avgs, exp_avg_sqs, (all_steps, steps) = self.state
         group = self.optimizer.param_groups[0]
         beta1, beta2 = group["betas"]
-        with th.no_grad():
+        grad_enabled = th.is_grad_enabled()
+        th._C._set_grad_enabled(False)  # th.no_grad() without the context-manager objects
+        try:
             all_steps.add_(1)  # every tensor's step count, as _foreach_add_(steps, 1) would
             th._fused_adam_(
                 params,
@@ -243,6 +248,8 @@ class _FusedAdamStep:
                 grad_scale=None,
                 found_inf=None,
             )
+        finally:
+            th._C._set_grad_enabled(grad_enabled)
 
 
 def _cat_obs(a: Any, b: Any) -> Any:
@@ -651,7 +658,9 @@ class RainbowDQN(OffPolicyAlgorithm):
             else:
                 data = replay_buffer.sample(batch_size, env=self._vec_normalize_env)
             discounts = data.discounts if data.discounts is not None else self.gamma
-            actions = data.actions.long().reshape(-1)
+            actions = data.actions.reshape(-1)
+            if actions.dtype != th.long:
+                actions = actions.long()
             n_batch = actions.shape[0]
             # out[i, a_i] is row i * A + a_i of out flattened over (batch, action): one
             # index_select (and one backward node) instead of advanced indexing
@@ -670,7 +679,7 @@ class RainbowDQN(OffPolicyAlgorithm):
                 target_out = q_net_target(data.next_observations)
                 if self.double_q:
                     # the online net picks the next action, the target net evaluates it
-                    next_actions = q_net.to_q_values(both[n_batch:].detach()).argmax(dim=1)
+                    next_actions = q_net.to_q_values(both[n_batch:]).argmax(dim=1)
                 else:
                     next_actions = q_net_target.to_q_values(target_out).argmax(dim=1)
                 next_out = target_out.flatten(0, 1).index_select(0, next_actions + row_offsets)

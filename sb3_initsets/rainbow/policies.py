@@ -16,6 +16,7 @@ from typing import Any
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.torch_layers import (
     BaseFeaturesExtractor,
     CombinedExtractor,
@@ -25,6 +26,7 @@ from stable_baselines3.common.torch_layers import (
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 from torch.nn import functional as F
+from torch.nn.modules import module as _nn_module
 
 __all__ = [
     "CnnPolicy",
@@ -218,6 +220,39 @@ class _MLP(nn.Module):
         return x
 
 
+def _flat_concat_keys(
+    observation_space: spaces.Space, extractor: BaseFeaturesExtractor, normalize_images: bool
+) -> list[str] | None:
+    """The keys, in order, when ``extract_features`` is only "flatten every (non-image) Box
+    entry as float and concatenate them" (SB3's ``CombinedExtractor`` over vectors); else None."""
+    if type(extractor) is not CombinedExtractor or not isinstance(observation_space, spaces.Dict):
+        return None
+    keys = list(extractor.extractors.keys())
+    for key in keys:
+        sub, space = extractor.extractors[key], observation_space.spaces.get(key)
+        if type(sub) is not nn.Flatten or (sub.start_dim, sub.end_dim) != (1, -1):
+            return None
+        if not isinstance(space, spaces.Box) or (normalize_images and is_image_space(space)):
+            return None
+    return keys
+
+
+def _no_hooks(modules: list[nn.Module]) -> bool:
+    """True when calling these modules directly skips nothing (as in ``Module._call_impl``)."""
+    if (
+        _nn_module._global_backward_pre_hooks
+        or _nn_module._global_backward_hooks
+        or _nn_module._global_forward_hooks
+        or _nn_module._global_forward_pre_hooks
+        or th._C._get_tracing_state()
+    ):
+        return False
+    return not any(
+        m._backward_hooks or m._backward_pre_hooks or m._forward_hooks or m._forward_pre_hooks
+        for m in modules
+    )
+
+
 class RainbowNetwork(BasePolicy):
     """Q-network for Rainbow: features, hidden layers, then a Q head or dueling streams.
 
@@ -310,6 +345,13 @@ class RainbowNetwork(BasePolicy):
         self._noisy_layers = [m for m in self.modules() if isinstance(m, NoisyLinear)]
         noise_size = sum(m.in_features + m.out_features for m in self._noisy_layers)
         self.register_buffer("noise", th.zeros(noise_size), persistent=False)
+        # Vector Dict observations: features are the float entries flattened and concatenated,
+        # done in one expression instead of preprocess_obs + CombinedExtractor + one Flatten
+        # module per key (same ops, same order), unless a hook is registered on one of them
+        self._flat_obs_keys = _flat_concat_keys(
+            self.observation_space, self.features_extractor, self.normalize_images
+        )
+        self._extractor_modules = list(self.features_extractor.modules())
         self._noise_views: (
             tuple[th.Tensor, list[tuple[NoisyLinear, th.Tensor, th.Tensor]]] | None
         ) = None
@@ -326,7 +368,11 @@ class RainbowNetwork(BasePolicy):
             rollouts stepped in lockstep explore independently, as if stepped one at a time);
             otherwise the whole batch uses the noise of the last :meth:`reset_noise`.
         """
-        features = self.extract_features(obs, self.features_extractor)
+        keys = self._flat_obs_keys
+        if keys is not None and isinstance(obs, dict) and _no_hooks(self._extractor_modules):
+            features = th.cat([obs[k].float().flatten(1) for k in keys], dim=1)
+        else:
+            features = self.extract_features(obs, self.features_extractor)
         out = self.head(features, use_noise, per_sample_noise)
         if self.dueling:
             # [V, A_1..A_n] -> V + A_a - mean(A) is linear: one batched matmul (see __init__);

@@ -20,6 +20,7 @@ prioritization, Sec. 3.4 importance sampling); Hessel et al., "Rainbow", AAAI 20
 
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -184,11 +185,12 @@ class _PrioritizedNStepMixin:
         if tree is None:
             return
         priorities = np.abs(np.asarray(priorities, dtype=np.float64).reshape(-1)) + self.eps
-        if not np.all(np.isfinite(priorities)):
+        largest = float(priorities.max())
+        if not largest < np.inf:  # a NaN makes the max NaN, an inf makes it inf
             raise ValueError(
                 f"Priorities must be finite, got {priorities[~np.isfinite(priorities)][0]}"
             )
-        self.max_priority = max(self.max_priority, float(priorities.max()))
+        self.max_priority = max(self.max_priority, largest)
         tree.update(indices, priorities**self.alpha)
 
     # -- sampling -----------------------------------------------------------------------------
@@ -197,6 +199,14 @@ class _PrioritizedNStepMixin:
         # Every array of a batch is already a fresh copy (fancy indexing or arithmetic), so the
         # tensor can share its memory: one copy per field instead of SB3's two.
         return self.to_torch(array, copy=False)  # type: ignore[attr-defined]
+
+    def _tensor_maker(self) -> Any:
+        """``_as_tensor``, or on the CPU ``th.from_numpy`` (the same shared memory as SB3's
+        ``as_tensor``, at a fraction of the per-call cost: every field of a batch is a fresh
+        ndarray)."""
+        if self.device.type == "cpu":  # type: ignore[attr-defined]
+            return th.from_numpy
+        return self._as_tensor
 
     def _sample_slots(
         self, batch_size: int, beta: float
@@ -290,26 +300,36 @@ class _PrioritizedNStepMixin:
             return rewards, discounts, dones.astype(np.float32), step_inds
 
         newest = (self.pos - 1) % self.buffer_size
-        window = (step_inds[:, None] + self._step_range[None, :]) % self.buffer_size  # (B, n)
+        window = step_inds[:, None] + self._step_range  # (B, n)
+        window %= self.buffer_size
         env_col = env_inds[:, None]
         dones_seq = self.dones[window, env_col]
         timeouts_seq = self.timeouts[window, env_col]
-        stops = (dones_seq > 0) | (timeouts_seq > 0) | (window == newest)
+        stops = np.logical_or(dones_seq, timeouts_seq)  # the flags are 0 or 1
+        stops |= window == newest
         stops[:, -1] = True  # a window never runs past n steps
         last = stops.argmax(axis=1)  # first stop, inclusive
-        mask = self._step_range[None, :] <= last[:, None]
+        mask = self._step_range <= last[:, None]
         rewards_seq = self._normalize_reward(self.rewards[window, env_col], env)  # type: ignore[attr-defined]
-        returns = (rewards_seq * self._step_discounts[None, :] * mask).sum(axis=1, keepdims=True)
-        discounts = (self.gamma ** (last + 1).astype(np.float32)).reshape(-1, 1).astype(np.float32)
+        returns = (rewards_seq * self._step_discounts * mask).sum(axis=1, keepdims=True)
+        discounts = _bootstrap_discounts(self.gamma, self.n_steps).take(last)[:, None]
         rows = np.arange(len(step_inds))
         last_slots = window[rows, last]
         final_dones = dones_seq[rows, last] * (1.0 - timeouts_seq[rows, last])
         return (
-            returns.astype(np.float32),
+            returns.astype(np.float32, copy=False),
             discounts,
-            final_dones.reshape(-1, 1).astype(np.float32),
+            final_dones.reshape(-1, 1).astype(np.float32, copy=False),
             last_slots,
         )
+
+
+@functools.lru_cache(maxsize=16)
+def _bootstrap_discounts(gamma: float, n_steps: int) -> np.ndarray:
+    """``gamma ** k`` in float32 for a window of ``k = 1 .. n_steps`` rewards (index ``k - 1``)."""
+    table = gamma ** np.arange(1, n_steps + 1, dtype=np.float32)
+    table.flags.writeable = False
+    return table
 
 
 class PrioritizedReplayBuffer(_PrioritizedNStepMixin, ReplayBuffer):
@@ -396,18 +416,19 @@ class PrioritizedReplayBuffer(_PrioritizedNStepMixin, ReplayBuffer):
             batch_inds, env_indices, weights, flat_indices
         )
         returns, discounts, dones, last = self._n_step_targets(batch_inds, env_indices, env)
+        as_tensor = self._tensor_maker()
         return PrioritizedReplayBufferSamples(
-            observations=self._as_tensor(
+            observations=as_tensor(
                 self._normalize_obs(self.observations[batch_inds, env_indices], env)
             ),  # type: ignore[arg-type]
-            actions=self._as_tensor(self.actions[batch_inds, env_indices]),
-            next_observations=self._as_tensor(
+            actions=as_tensor(self.actions[batch_inds, env_indices]),
+            next_observations=as_tensor(
                 self._normalize_obs(self.next_observations[last, env_indices], env)
             ),  # type: ignore[arg-type]
-            dones=self._as_tensor(dones),
-            rewards=self._as_tensor(returns),
-            discounts=self._as_tensor(discounts),
-            weights=self._as_tensor(weights),
+            dones=as_tensor(dones),
+            rewards=as_tensor(returns),
+            discounts=as_tensor(discounts),
+            weights=as_tensor(weights),
             indices=flat_indices,
         )
 
@@ -478,13 +499,14 @@ class DictPrioritizedReplayBuffer(_PrioritizedNStepMixin, DictReplayBuffer):
             {k: v[last, env_indices] for k, v in self.next_observations.items()}, env
         )
         assert isinstance(obs, dict) and isinstance(next_obs, dict)
+        as_tensor = self._tensor_maker()
         return DictPrioritizedReplayBufferSamples(
-            observations={k: self._as_tensor(v) for k, v in obs.items()},
-            actions=self._as_tensor(self.actions[batch_inds, env_indices]),
-            next_observations={k: self._as_tensor(v) for k, v in next_obs.items()},
-            dones=self._as_tensor(dones),
-            rewards=self._as_tensor(returns),
-            discounts=self._as_tensor(discounts),
-            weights=self._as_tensor(weights),
+            observations={k: as_tensor(v) for k, v in obs.items()},
+            actions=as_tensor(self.actions[batch_inds, env_indices]),
+            next_observations={k: as_tensor(v) for k, v in next_obs.items()},
+            dones=as_tensor(dones),
+            rewards=as_tensor(returns),
+            discounts=as_tensor(discounts),
+            weights=as_tensor(weights),
             indices=flat_indices,
         )

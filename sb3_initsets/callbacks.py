@@ -269,31 +269,47 @@ class IVFCallback(_OptionCallback):
             self.ivf.policy = self.greedy_policy
         if self.learning_starts is None:
             self.learning_starts = self.ivf.batch_size
+        self._checked_add = False  # the first step's transitions go through the checked add
 
     def _on_step(self) -> bool:
+        # One row per env, written straight into the IVF's preallocated replay: the first step
+        # goes through the checked ``IVF.add``, later ones (same keys, shapes and dtypes: SB3's
+        # spaces and number of envs are fixed) through ``IVF._append``; the values are the same.
         infos = self.locals["infos"]
         dones = np.asarray(self.locals["dones"], dtype=bool)
-        self._check_info(infos[0])
+        info0 = infos[0]
+        if "is_success" not in info0 or "option" not in info0:
+            self._check_info(info0)
         last, new = self._last_obs(), self._new_obs()
         keys = self.state_keys
-        nxt = {k: new[k] for k in keys}
-        if dones.any():
-            nxt = {k: v.copy() for k, v in nxt.items()}
+        n_done = int(np.count_nonzero(dones))
+        if n_done:
+            nxt = {k: new[k].copy() for k in keys}
             for i in np.flatnonzero(dones):
                 term = infos[i]["terminal_observation"]
                 for k in keys:
                     nxt[k][i] = term[k]
+        else:
+            nxt = {k: new[k] for k in keys}
         n = len(infos)
         c = np.fromiter((info["is_success"] for info in infos), np.float32, n)
-        trunc = np.fromiter((info.get("TimeLimit.truncated", False) for info in infos), bool, n)
-        actions = self.locals.get("buffer_actions", self.locals.get("actions"))
-        done = dones if self.horizon_is_failure else dones & ~trunc
+        if self.horizon_is_failure:
+            done = dones
+        else:
+            trunc = np.fromiter((info.get("TimeLimit.truncated", False) for info in infos), bool, n)
+            done = dones & ~trunc
+        loc = self.locals
+        actions = loc["buffer_actions"] if "buffer_actions" in loc else loc.get("actions")
         obs = {k: last[k] for k in keys}
         if self.time_aware:
             obs[TIME_LEFT_KEY], nxt[TIME_LEFT_KEY] = self._time_left(infos)
-        self.ivf.add(obs, last["desired_goal"], actions, nxt, c, done)
-        if dones.any():
-            self._n_episodes += int(dones.sum())
+        if self._checked_add:
+            self.ivf._append(obs, last["desired_goal"], actions, nxt, c, done)
+        else:
+            self.ivf.add(obs, last["desired_goal"], actions, nxt, c, done)
+            self._checked_add = True
+        if n_done:
+            self._n_episodes += n_done
             self._n_success += int(c[dones].sum())
         if self.n_calls % self.train_freq == 0 and self.ivf.size >= self.learning_starts:
             policy = self.greedy_policy if self.bootstrap == "policy" else None
@@ -311,15 +327,15 @@ class IVFCallback(_OptionCallback):
     def _time_left(self, infos: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray]:
         """Fractions of the horizon left at s and at s' (``[N, 1]``), from the step's infos."""
         try:
-            left = np.array([info["steps_left"] for info in infos], np.float32)
-            horizon = np.array([info["horizon"] for info in infos], np.float32)
+            a = np.array([(info["steps_left"], info["horizon"]) for info in infos], np.float32)
         except KeyError:
             raise KeyError(
                 "IVFCallback(time_aware=True) needs info['steps_left'] and info['horizon'] "
                 "(the OptionExecution view reports them); pass time_aware=False for an env "
                 "without them"
             ) from None
-        return ((left + 1.0) / horizon)[:, None], (left / horizon)[:, None]
+        left, horizon = a[:, :1], a[:, 1:]
+        return (left + 1.0) / horizon, left / horizon
 
     def _on_training_end(self) -> None:
         if self.save_path:

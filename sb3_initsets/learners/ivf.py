@@ -307,6 +307,41 @@ class IVF:
         self.pos = (self.pos + n) % cap
         self.size = min(self.size + n, cap)
 
+    def _append(
+        self,
+        obs: Mapping[str, np.ndarray],
+        goal: np.ndarray,
+        action: np.ndarray,
+        next_obs: Mapping[str, np.ndarray],
+        cumulant: np.ndarray,
+        done: np.ndarray,
+    ) -> None:
+        """``add`` without its checks, for a caller that passes what ``add`` already accepted.
+
+        The per-step path of :class:`~sb3_initsets.callbacks.IVFCallback`: the same dict keys,
+        ``[N, ...]`` shapes and dtypes every step, so after the first (checked) ``add`` it
+        writes the rows straight into the replay; the stored values are those of ``add``.
+        Batches that wrap around the end of the replay go through ``add``.
+        """
+        n = len(cumulant)
+        if self.pos + n > self.buffer_size:
+            self.add(obs, goal, action, next_obs, cumulant, done)
+            return
+        sl = slice(self.pos, self.pos + n)
+        for k in self.keys:
+            self._obs[k][sl] = obs[k]
+            self._next_obs[k][sl] = next_obs[k]
+        self._goal[sl] = goal
+        self._action[sl] = action
+        self._cumulant[sl] = cumulant
+        self._done[sl] = done
+        if not self.discrete:
+            self._has_next_action[sl] = False
+        if self.tree is not None:
+            self.tree.update(np.arange(self.pos, self.pos + n), np.full(n, self._max_priority))
+        self.pos = (self.pos + n) % self.buffer_size
+        self.size = min(self.size + n, self.buffer_size)
+
     # -- tensors -------------------------------------------------------------------------
     def _t(self, x: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(x, device=self.device)
@@ -353,20 +388,25 @@ class IVF:
                 "every transition"
             )
         B = self.batch_size
-        stats = np.zeros(4)
+        per_step: list[torch.Tensor] = []  # [loss, td_error, value, target] of each step
         if self.tree is None:  # sample every minibatch at once, convert once
             idx_all = self.rng.integers(0, self.size, n_updates * B)
             batch = self._gather(idx_all, policy)
             for u in range(n_updates):
                 sl = slice(u * B, (u + 1) * B)
-                stats += self._step({k: _slice(v, sl) for k, v in batch.items()}, None, None)
+                per_step.append(
+                    self._step({k: _slice(v, sl) for k, v in batch.items()}, None, None)
+                )
         else:
             for _ in range(n_updates):
                 idx = self.tree.sample(B, self.rng)
                 probs = self.tree[idx] / self.tree.total
                 w = (self.size * probs) ** (-self.beta)
                 w = self._t((w / w.max()).astype(np.float32))
-                stats += self._step(self._gather(idx, policy), w, idx)
+                per_step.append(self._step(self._gather(idx, policy), w, idx))
+        stats = np.zeros(4)
+        for row in torch.stack(per_step).tolist():  # one read-back per update, summed as floats
+            stats += np.array(row)
         return dict(zip(("loss", "td_error", "value", "target"), (stats / n_updates).tolist()))
 
     def _gather(self, idx: np.ndarray, policy: OptionPolicyFn | None) -> dict[str, Any]:
@@ -378,9 +418,10 @@ class IVF:
             "goal": self._t(goal),
             "action": self._t(self._action[idx]),
             "cumulant": self._t(self._cumulant[idx]),
-            "done": self._t(self._done[idx]),
             "next_action": None,
         }
+        # gamma * (1 - done) of the TD target, elementwise, for all the minibatches at once
+        batch["discount"] = self.gamma * (1.0 - self._t(self._done[idx]))
         if policy is not None:
             batch["next_action"] = self._policy_actions(policy, next_obs, goal)
         elif not self.discrete:
@@ -393,33 +434,40 @@ class IVF:
             if self.discrete:
                 na = b["next_action"]
                 nq = nq.amax(1) if na is None else nq.gather(1, na[:, None]).squeeze(1)
-            y = b["cumulant"] + self.gamma * (1.0 - b["done"]) * torch.sigmoid(nq)
+            y = b["cumulant"] + b["discount"] * torch.sigmoid(nq)
         if self.discrete:
             logits = [self.online[0](b["obs"], b["goal"]).gather(1, b["action"][:, None])]
         else:
             logits = [net(b["obs"], b["goal"], b["action"]) for net in self.online]
         logits = [lg.squeeze(1) for lg in logits]
         losses = []
+        v = None
         for lg in logits:
             if self.loss == "mse":
-                per = (torch.sigmoid(lg) - y) ** 2
+                sig = torch.sigmoid(lg)
+                if self.discrete:  # V is this sigmoid: reuse it below
+                    v = sig.detach()
+                per = (sig - y) ** 2
             else:
                 per = F.binary_cross_entropy_with_logits(lg, y.clamp(0.0, 1.0), reduction="none")
             losses.append(per if weights is None else per * weights)
-        loss = sum(per.mean() for per in losses)
+        loss = losses[0].mean()  # = sum(...): 0 + x is x
+        for per in losses[1:]:
+            loss = loss + per.mean()
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.optimizer.step()
         with torch.no_grad():
             torch._foreach_lerp_(self._target_params, self._online_params, self.tau)
-            v = torch.sigmoid(logits[0] if self.discrete else torch.minimum(*logits))
+            if v is None:
+                v = torch.sigmoid(logits[0] if self.discrete else torch.minimum(*logits))
             td = (y - v).abs()
         if idx is not None:
             pr = (td.cpu().numpy().astype(np.float64) + self.priority_eps) ** self.alpha
             self.tree.update(idx, pr)
             self._max_priority = max(self._max_priority, float(pr.max()))
         self.n_updates += 1
-        return np.array(torch.stack([loss.detach(), td.mean(), v.mean(), y.mean()]).tolist())
+        return torch.stack([loss.detach(), td.mean(), v.mean(), y.mean()])
 
     # -- prediction ----------------------------------------------------------------------
     @torch.no_grad()

@@ -266,3 +266,36 @@ def test_bad_inputs_say_what_is_wrong():
         _toy_ivf(gamma=1.5)
     with pytest.raises(ValueError, match=re.escape("loss must be one of ['mse', 'bce'], got 'l1'")):
         _toy_ivf(loss="l1")
+
+
+@pytest.mark.parametrize("discrete", [True, False])
+def test_unchecked_append_stores_what_add_stores(discrete):
+    # IVFCallback's per-step path writes rows with IVF._append once the first add has checked
+    # the shapes: the replay (and the priorities) must be those that add gives, wrap included
+    obs_space = spaces.Dict(
+        {"observation": spaces.Box(0, 9, (3,), np.float32), "steps": spaces.Box(0, 9, (1,))}
+    )
+    act_space = spaces.Discrete(3) if discrete else spaces.Box(-1, 1, (2,), np.float32)
+    kw = dict(buffer_size=5, batch_size=2, prioritized=True, seed=0)
+    checked, fast = (IVF(obs_space, spaces.Box(0, 1, (2,)), act_space, **kw) for _ in range(2))
+    rng = np.random.default_rng(1)
+    for step in range(11):
+        n = 1 if step % 3 else 2
+        o, no = ({k: rng.random((n, *s.shape)) for k, s in obs_space.items()} for _ in range(2))
+        g = rng.random((n, 2))
+        a = rng.integers(0, 3, n) if discrete else rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+        c, d = rng.random(n) < 0.5, rng.random(n) < 0.5
+        checked.add(o, g, a, no, c.astype(np.float32), d)
+        (fast.add if step == 0 else fast._append)(o, g, a, no, c.astype(np.float32), d)
+        if step == 5:  # priorities move with the updates
+            for ivf in (checked, fast):
+                ivf.update(1, policy=lambda s, g: np.zeros((len(g), *act_space.shape)))
+    assert (fast.pos, fast.size) == (checked.pos, checked.size) == (0, 5)  # 15 rows, 3 wraps
+    for k in checked.keys:
+        np.testing.assert_array_equal(fast._obs[k], checked._obs[k])
+        np.testing.assert_array_equal(fast._next_obs[k], checked._next_obs[k])
+    for name in ("_goal", "_action", "_cumulant", "_done"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(checked, name))
+    if not discrete:
+        np.testing.assert_array_equal(fast._has_next_action, checked._has_next_action)
+    np.testing.assert_array_equal(fast.tree[np.arange(5)], checked.tree[np.arange(5)])

@@ -159,7 +159,11 @@ class GoalValueNet(nn.Module):
         goal: torch.Tensor | None = None,
         action: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        parts = [self.encoder(obs)]
+        enc = self.encoder
+        if enc.cnns:
+            parts = [enc(obs)]
+        else:  # the vectors ObsEncoder would concatenate, in one cat with the goal (same values)
+            parts = [obs[k].float().flatten(1) for k in enc.keys]
         if self.goal_dim:
             parts.append(goal.float())
         if self.action_dim:

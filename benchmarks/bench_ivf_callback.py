@@ -5,8 +5,9 @@ Usage:
 
 Prints a table; the figure to quote is the overhead ratio. The plain and the callback runs
 alternate (``--repeats`` pairs) and the ratio is of their medians, so a load change on a shared
-machine hits both sides. ``--threads 1`` is the default
-because on a loaded 2-core machine torch's 2-thread OpenMP pool makes tiny reductions
+machine hits both sides; the CPU-time ratio (``time.process_time``, this process only) is printed
+too, since on a loaded machine the wall time also counts the waits for a core. ``--threads 1`` is
+the default because on a loaded 2-core machine torch's 2-thread OpenMP pool makes tiny reductions
 (``Tensor.max(dim)``, which SB3's DQN.train calls) about 1000x slower; that would inflate the
 baseline and flatter the overhead.
 """
@@ -25,12 +26,13 @@ import gym_options  # noqa: F401 - registers InitSet-*
 from sb3_initsets.callbacks import IVFCallback
 
 
-def run(steps: int, callback: IVFCallback | None, seed: int) -> float:
+def run(steps: int, callback: IVFCallback | None, seed: int) -> tuple[float, float]:
+    """(wall s, CPU s of this process) of ``learn``."""
     env = gym.make("InitSet-FourRooms-Symbolic-v0")
     model = DQN("MultiInputPolicy", env, learning_starts=100, seed=seed, verbose=0)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     model.learn(steps, callback=callback)
-    return time.perf_counter() - t
+    return time.perf_counter() - t, time.process_time() - c
 
 
 def main() -> None:
@@ -44,11 +46,15 @@ def main() -> None:
     a = p.parse_args()
     torch.set_num_threads(a.threads)
     run(300, None, a.seed)  # warm-up (imports, first-call allocations)
-    bases, withs = [], []
+    bases, withs, cpu_bases, cpu_withs = [], [], [], []
     for _ in range(a.repeats):
-        bases.append(run(a.steps, None, a.seed))
+        wall, cpu = run(a.steps, None, a.seed)
+        bases.append(wall)
+        cpu_bases.append(cpu)
         cb = IVFCallback(train_freq=a.train_freq, gradient_steps=a.gradient_steps)
-        withs.append(run(a.steps, cb, a.seed))
+        wall, cpu = run(a.steps, cb, a.seed)
+        withs.append(wall)
+        cpu_withs.append(cpu)
     base, with_cb = float(np.median(bases)), float(np.median(withs))
     print(
         f"DQN on InitSet-FourRooms-Symbolic-v0, {a.steps} steps, torch threads {a.threads}, "
@@ -61,6 +67,12 @@ def main() -> None:
     print(f"IVF updates: {cb.ivf.n_updates}, replay: {cb.ivf.size}")
     pairs = ", ".join(f"{w / b - 1:+.0%}" for b, w in zip(bases, withs))
     print(f"overhead: {with_cb / base - 1:+.1%}  (target < +25%; per pair: {pairs})")
+    cpu_base, cpu_with = float(np.median(cpu_bases)), float(np.median(cpu_withs))
+    pairs = ", ".join(f"{w / b - 1:+.0%}" for b, w in zip(cpu_bases, cpu_withs))
+    print(
+        f"CPU time: {cpu_base:.2f} s vs {cpu_with:.2f} s, overhead {cpu_with / cpu_base - 1:+.1%}  "
+        f"(per pair: {pairs})"
+    )
 
 
 if __name__ == "__main__":

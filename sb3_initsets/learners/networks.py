@@ -20,6 +20,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from torch import nn
+from torch.nn import functional as F
 
 __all__ = ["ObsEncoder", "GoalValueNet", "is_image_space", "as_obs_dict", "obs_keys", "SINGLE"]
 
@@ -128,6 +129,20 @@ def mlp(in_dim: int, net_arch: Sequence[int], out_dim: int) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def _run_mlp(seq: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """``seq(x)`` for an :func:`mlp` stack: the same ops on the same parameters, without
+    nn.Module's per-layer call machinery (hooks on the layers themselves are not run; hooks on
+    the module that owns ``seq`` are)."""
+    for m in seq:
+        if type(m) is nn.Linear:
+            x = F.linear(x, m.weight, m.bias)
+        elif type(m) is nn.ReLU and not m.inplace:
+            x = torch.relu(x)
+        else:
+            x = m(x)
+    return x
+
+
 class GoalValueNet(nn.Module):
     """``logits = MLP([encode(obs), goal, action])``, shape ``[B, n_out]``.
 
@@ -168,4 +183,4 @@ class GoalValueNet(nn.Module):
             parts.append(goal.float())
         if self.action_dim:
             parts.append(action.float())
-        return self.mlp(parts[0] if len(parts) == 1 else torch.cat(parts, dim=1))
+        return _run_mlp(self.mlp, parts[0] if len(parts) == 1 else torch.cat(parts, dim=1))

@@ -3,6 +3,8 @@
 initsets accuracy --preset cpu --method weighted --seed 0 --out runs/w0
 initsets compare runs/* --out runs/compare
 initsets sweep accuracy --methods binary weighted --seeds 0 1 2 --out runs/sweep   # on Ray Tune
+initsets sweep manipulation --task door --methods random weighted --seeds 0 1 --out runs/msweep
+initsets sweep dsc --methods binary weighted --seeds 0 1 --preset cpu --episodes 60 --out runs/dsweep
 initsets main            # the README's main job: binary vs weighted vs gvf on FourRooms
 initsets demo            # ground truth: BFS and random controllers from every start state
 initsets manipulation --task door --method weighted --steps 15000 --seed 0 --out runs/door-w0
@@ -163,16 +165,25 @@ def _main(args: argparse.Namespace) -> int:
     return 0
 
 
-def _manipulation(args: argparse.Namespace) -> int:
-    from sb3_initsets.experiments.manipulation import ManipulationConfig, run_manipulation
+def _manipulation_config(
+    args: argparse.Namespace, method: str, seed: int, task: str, bonus: float | None = None
+):
+    """The ManipulationConfig of ``initsets manipulation``'s flags (and its sweep's)."""
+    from sb3_initsets.experiments.manipulation import ManipulationConfig
 
-    overrides = {"task": args.task, "method": args.method, "steps": args.steps, "seed": args.seed}
+    overrides = {"task": task, "method": method, "steps": args.steps, "seed": seed}
     overrides["torch_threads"] = args.threads  # run_manipulation sets it (global --threads)
-    if args.bonus is not None:
-        overrides["bonus"] = args.bonus
+    if bonus is not None:
+        overrides["bonus"] = bonus
     if args.eval_every is not None:
         overrides["eval_every"] = args.eval_every
-    cfg = ManipulationConfig.from_preset(args.preset, **overrides)
+    return ManipulationConfig.from_preset(args.preset, **overrides)
+
+
+def _manipulation(args: argparse.Namespace) -> int:
+    from sb3_initsets.experiments.manipulation import run_manipulation
+
+    cfg = _manipulation_config(args, args.method, args.seed, args.task, args.bonus)
     out = run_manipulation(cfg, args.out, resume=not args.no_resume, progress=not args.quiet)
     print(f"results in {out}: episodes.csv, evaluations.csv, success.png, accuracy.png, size.png")
     return 0
@@ -269,146 +280,64 @@ def _add_run_args(p: argparse.ArgumentParser, *, preset: str, env: bool = True) 
 _TB_HELP = "write TensorBoard scalars per episode into this directory (the sweep extra)"
 
 
-# --- initsets sweep -----------------------------------------------------------------------
-def _accuracy_sweep_args(p: argparse.ArgumentParser) -> None:
-    _add_run_args(p, preset="cpu", env=False)
-    p.add_argument("--env", nargs="+", default=[DEFAULT_ENV], help="one or more envs (tasks)")
+def _add_manipulation_args(p: argparse.ArgumentParser, *, sweep: bool = False) -> None:
+    """``initsets manipulation``'s flags; ``sweep``: without the grid axes (method, seed,
+    bonus, out), with ``--task`` taking several tasks."""
+    from sb3_initsets.experiments.manipulation import PRESETS, TASKS
+    from sb3_initsets.learners.start_initiation import START_METHODS
 
-
-def _accuracy_sweep_config(args: argparse.Namespace, method: str, seed: int, env: str | None):
-    from dataclasses import asdict
-
-    return asdict(_config(argparse.Namespace(**{**vars(args), "env": env}), method, seed))
-
-
-# experiment name -> (add its run flags to a parser, (args, method, seed, env) -> config dict).
-# An experiment registered in sb3_initsets.experiments.registry without an entry here takes its
-# settings from --set KEY=JSON only.
-SWEEP_FLAGS = {"accuracy": (_accuracy_sweep_args, _accuracy_sweep_config)}
-
-
-def _sweep(args: argparse.Namespace) -> int:
-    import json
-
-    from sb3_initsets.experiments import sweep as sw
-    from sb3_initsets.experiments.compare import compare_runs
-    from sb3_initsets.experiments.registry import get_experiment
-
-    runner = get_experiment(args.experiment)
-    if getattr(args, "no_resume", False):
-        raise SystemExit("initsets sweep: a sweep always resumes; use another --out to start over")
-    sets = {}
-    for kv in args.set or []:
-        key, sep, val = kv.partition("=")
-        if not sep:
-            raise SystemExit(f"initsets sweep: --set {kv!r} is not KEY=VALUE (e.g. episodes=5)")
-        try:
-            sets[key] = json.loads(val)
-        except json.JSONDecodeError:
-            sets[key] = val  # a bare string
-    build = SWEEP_FLAGS.get(args.experiment, (None, None))[1]
-
-    def base_for(method: str, seed: int, env: str | None) -> dict:
-        d = build(args, method, seed, env) if build else {}
-        for key, val in sets.items():
-            sw._set_dotted(d, key, val)
-        return d
-
-    envs = getattr(args, "env", None)
-    try:
-        trials = sw.plan_trials(
-            runner,
-            None,
-            args.out,
-            methods=args.methods,
-            seeds=args.seeds,
-            bonuses=args.bonus,
-            envs=envs if isinstance(envs, list) else None,
-            base_for=base_for,
-        )
-        if args.dry_run:
-            sw.check_settings(args.out, runner.name, trials)
-            print(f"{len(trials)} trial(s) of {runner.name}; dry run, nothing started:")
-            print(sw.format_plan(trials))
-            return 0
-        rep = sw.run_sweep(
-            runner.name,
-            trials,
-            args.out,
-            address=args.address,
-            cpus=args.cpus,
-            tensorboard=args.tensorboard,
-        )
-    except sw.SweepError as e:
-        raise SystemExit(f"initsets sweep: {e}") from None
-    print(
-        f"\n{len(rep.trials)} trial(s): {len(rep.skipped)} already complete, "
-        f"{len(rep.finished)} finished now, {len(rep.failed)} failed ({rep.seconds:.0f} s)"
-    )
-    for name, err in rep.failed.items():
-        print(f"FAILED {name}: {err}")
-    done = [t.out_dir for t in trials if sw.trial_done(t)]
-    if done:
-        try:
-            print(compare_runs(done, Path(args.out) / "compare", metrics=runner.metrics))
-        except ValueError as e:  # e.g. a failed trial left a method without runs on an env
-            print(f"no comparison: {e}")
-        print(f"per-trial results in {args.out}/<trial>/, comparison in {args.out}/compare/")
-    return 1 if rep.failed else 0
-
-
-def _add_sweep_parser(sub) -> None:
-    from sb3_initsets.experiments.registry import EXPERIMENTS
-
-    sweep = sub.add_parser("sweep", help="a grid of runs of one experiment on Ray Tune")
-    exps = sweep.add_subparsers(dest="experiment", required=True)
-    for name, runner in EXPERIMENTS.items():
-        p = exps.add_parser(name, conflict_handler="resolve", help=f"sweep {name} runs")
-        add_flags = SWEEP_FLAGS.get(name, (None, None))[0]
-        if add_flags is not None:
-            add_flags(p)
-        p.add_argument("--methods", nargs="+", required=True, help="grid axis: methods")
-        p.add_argument("--seeds", nargs="+", type=int, default=[0], help="grid axis: seeds")
-        if runner.bonus_key is not None:
-            p.add_argument(
-                "--bonus",
-                nargs="+",
-                type=float,
-                default=None,
-                help="grid axis for the optimistic- methods: count-bonus scales c",
-            )
-        p.add_argument("--set", action="append", metavar="KEY=JSON", help="any config field")
-        p.add_argument("--out", required=True, help="sweep directory: one subdir per trial")
+    if sweep:
+        p.add_argument("--task", nargs="+", choices=TASKS, required=True, help="grid axis: tasks")
+    else:
+        p.add_argument("--task", choices=TASKS, required=True)
+        p.add_argument("--method", choices=START_METHODS, required=True)
         p.add_argument(
-            "--address", default=None, help="existing Ray cluster: auto | host:port | ray://..."
+            "--bonus",
+            type=float,
+            default=None,
+            help="count-bonus scale c (default: 0.5 for weighted and gvf, 0 for binary and random)",
         )
-        p.add_argument("--cpus", type=int, default=None, help="local Ray CPUs (default: all)")
-        p.add_argument("--tensorboard", default=None, help=_TB_HELP + ", one subdir per trial")
-        p.add_argument("--dry-run", action="store_true", help="list the trials, start nothing")
-        p.set_defaults(func=_sweep)
-        if runner.bonus_key is None:
-            p.set_defaults(bonus=None)
+    p.add_argument("--steps", type=int, default=15_000, help="environment steps")
+    if not sweep:
+        p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--preset", choices=list(PRESETS), default="paper")
+    p.add_argument("--eval-every", type=int, default=None, help="episodes between evaluations")
+    if not sweep:
+        p.add_argument(
+            "--out", required=True, help="run directory (resumed if it has a checkpoint)"
+        )
+    p.add_argument("--no-resume", action="store_true", help="start over even if --out has one")
+    if not sweep:
+        p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def _dsc(args: argparse.Namespace) -> int:
+def _dsc_config(args: argparse.Namespace, method: str, seed: int, env: str):
+    """The run_dsc arguments of ``initsets dsc``'s flags (and its sweep's), validated."""
     import json
 
-    from sb3_initsets.skill_chaining.experiment import run_dsc
+    from sb3_initsets.experiments.runners import DSCRunConfig
 
-    overrides = json.loads(args.set) if args.set else None
-    dsc = run_dsc(
-        args.env,
-        args.method,
-        args.episodes,
-        args.seed,
-        args.out,
+    try:
+        overrides = json.loads(args.set) if args.set else {}
+    except json.JSONDecodeError as e:
+        raise _UsageError(f"--set {args.set!r} is not JSON ({e})") from None
+    return DSCRunConfig(
+        env_id=env,
+        method=method,
+        seed=seed,
+        episodes=args.episodes,
         preset=args.preset,
         overrides=overrides,
-        progress=not args.no_progress,
-        resume=not args.no_resume,
         checkpoint_every=args.checkpoint_every,
         torch_threads=args.threads,
     )
+
+
+def _dsc(args: argparse.Namespace) -> int:
+    from sb3_initsets.experiments.runners import run_dsc_trial
+
+    cfg = _dsc_config(args, args.method, args.seed, args.env)
+    dsc = run_dsc_trial(cfg, args.out, progress=not args.no_progress, resume=not args.no_resume)
     ev = [r for r in dsc.history if r["kind"] == "eval"]
     last = ", ".join(str(int(r["success"])) for r in ev[-5:])
     print(
@@ -418,20 +347,36 @@ def _dsc(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_dsc_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("dsc", help="robust deep skill chaining (appendix B.3) on a maze")
-    p.add_argument("--env", default="InitSet-PointMediumMaze-v0")
-    p.add_argument("--method", choices=["binary", "weighted"], default="weighted")
+DSC_ENV = "InitSet-PointMediumMaze-v0"
+
+
+def _add_dsc_args(p: argparse.ArgumentParser, *, sweep: bool = False) -> None:
+    """``initsets dsc``'s flags; ``sweep``: without the grid axes (method, seed, out), with
+    ``--env`` taking several mazes."""
+    if sweep:
+        p.add_argument("--env", nargs="+", default=[DSC_ENV], help="one or more mazes (grid axis)")
+    else:
+        p.add_argument("--env", default=DSC_ENV)
+        p.add_argument("--method", choices=["binary", "weighted"], default="weighted")
     p.add_argument("--episodes", type=int, default=150, help="training episodes (warm-up included)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True, help="run directory (resumed if it holds a checkpoint)")
+    if not sweep:
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument(
+            "--out", required=True, help="run directory (resumed if it holds a checkpoint)"
+        )
     p.add_argument("--preset", choices=["paper", "cpu"], default="paper")
     p.add_argument(
         "--set", default=None, help="JSON overrides of DSCConfig, e.g. '{\"gestation\": 10}'"
     )
     p.add_argument("--checkpoint-every", type=int, default=10)
     p.add_argument("--no-resume", action="store_true")
-    p.add_argument("--no-progress", action="store_true")
+    if not sweep:
+        p.add_argument("--no-progress", action="store_true")
+
+
+def _add_dsc_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("dsc", help="robust deep skill chaining (appendix B.3) on a maze")
+    _add_dsc_args(p)
     p.set_defaults(func=_dsc)
 
 
@@ -495,29 +440,14 @@ def build_parser() -> argparse.ArgumentParser:
     main.add_argument("--tensorboard", default=None, help=_TB_HELP)
     main.set_defaults(func=_main)
 
-    _add_sweep_parser(sub)
-    from sb3_initsets.experiments.manipulation import PRESETS, TASKS
-    from sb3_initsets.learners.start_initiation import START_METHODS
+    from sb3_initsets.cli_sweep import add_sweep_parser
 
+    add_sweep_parser(sub)
     man = sub.add_parser(
         "manipulation",
         help="robot experiment: TD3 on start states chosen by a learned initiation set",
     )
-    man.add_argument("--task", choices=TASKS, required=True)
-    man.add_argument("--method", choices=START_METHODS, required=True)
-    man.add_argument(
-        "--bonus",
-        type=float,
-        default=None,
-        help="count-bonus scale c (default: 0.5 for weighted and gvf, 0 for binary and random)",
-    )
-    man.add_argument("--steps", type=int, default=15_000, help="environment steps")
-    man.add_argument("--seed", type=int, default=0)
-    man.add_argument("--preset", choices=list(PRESETS), default="paper")
-    man.add_argument("--eval-every", type=int, default=None, help="episodes between evaluations")
-    man.add_argument("--out", required=True, help="run directory (resumed if it has a checkpoint)")
-    man.add_argument("--no-resume", action="store_true", help="start over even if --out has one")
-    man.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_manipulation_args(man)
     man.set_defaults(func=_manipulation)
 
     demo = sub.add_parser(

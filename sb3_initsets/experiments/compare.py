@@ -2,7 +2,9 @@
 
 Runs are grouped by method (and bonus scale, when set); runs on different envs are different
 tasks. The score of a run on a curve (``overall_accuracy`` ...) is its last episode's value; the
-curves keep their episodes. See :mod:`sb3_initsets.experiments.stats` for the estimators.
+curves keep their episodes. A run is its ``metrics.json`` (the accuracy experiment's) or, for
+any registered experiment, the dict its ``results`` function reads from its files (``initsets
+sweep`` passes those, with that experiment's env and bonus keys). See :mod:`sb3_initsets.experiments.stats` for the estimators.
 """
 
 from __future__ import annotations
@@ -33,14 +35,27 @@ def load_run(run_dir: str | Path) -> dict[str, Any]:
     return d
 
 
-def method_label(config: Mapping[str, Any]) -> str:
-    """``method``, with `` c=<bonus>`` when the run set a bonus scale."""
-    bonus = (config.get("learner_kwargs") or {}).get("bonus_scale")
+_BONUS_KEY = "learner_kwargs.bonus_scale"
+
+
+def _dotted(d: Mapping[str, Any], key: str) -> Any:
+    for k in key.split("."):
+        d = (d or {}).get(k) if isinstance(d, Mapping) else None
+    return d
+
+
+def method_label(config: Mapping[str, Any], bonus_key: str | None = _BONUS_KEY) -> str:
+    """``method``, with `` c=<bonus>`` when the run set a bonus scale (at ``bonus_key``)."""
+    bonus = None if bonus_key is None else _dotted(config, bonus_key)
     return config["method"] if bonus is None else f"{config['method']} c={bonus:g}"
 
 
 def collect_scores(
-    runs: Sequence[Mapping[str, Any]], key: str
+    runs: Sequence[Mapping[str, Any]],
+    key: str,
+    *,
+    task_key: str = "env_id",
+    bonus_key: str | None = _BONUS_KEY,
 ) -> tuple[dict[str, np.ndarray], list[str]]:
     """``{label: [runs, tasks, episodes]}`` of curve ``key`` and the task (env) names.
 
@@ -49,9 +64,11 @@ def collect_scores(
     """
     cells: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
     for r in sorted(runs, key=lambda r: r["config"].get("seed", 0)):
-        if key not in r:
-            raise ValueError(f"{r['dir']}/metrics.json has no {key!r}; it has {sorted(r)}")
-        cells[method_label(r["config"])][r["config"].get("env_id", "")].append(r[key])
+        if not len(r.get(key) or ()):
+            raise ValueError(f"run {r['dir']} has no {key!r} values; it has {sorted(r)}")
+        cells[method_label(r["config"], bonus_key)][str(r["config"].get(task_key, ""))].append(
+            r[key]
+        )
     tasks = sorted({t for c in cells.values() for t in c})
     out = {}
     for label, by_task in cells.items():
@@ -69,14 +86,21 @@ def collect_scores(
 
 
 def compare_runs(
-    run_dirs: Sequence[str | Path],
+    run_dirs: Sequence[str | Path | Mapping[str, Any]],
     out_dir: str | Path,
     *,
     metrics: Mapping[str, str] | None = None,
     reps: int = 2000,
     seed: int = 0,
+    task_key: str = "env_id",
+    bonus_key: str | None = _BONUS_KEY,
 ) -> str:
     """Aggregate runs with rliable; write CSVs and plots into ``out_dir``; return the table.
+
+    ``run_dirs``: directories holding ``metrics.json``, or runs already read (dicts with
+    ``config``, ``dir`` and the curves). Runs are grouped by ``method`` and the bonus scale at
+    ``bonus_key``, tasks by the config's ``task_key``. A metric that no run has (e.g. no
+    evaluation ran) is left out and named under the table.
 
     Files: ``compare.csv`` (IQM and mean of the last episode with 95% CIs per method and
     metric), ``compare_poi.csv`` (probability of improvement per ordered pair),
@@ -89,12 +113,16 @@ def compare_runs(
     metrics = dict(metrics or DEFAULT_METRICS)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    runs = [load_run(r) for r in run_dirs]
+    runs = [dict(r) if isinstance(r, Mapping) else load_run(r) for r in run_dirs]
+    absent = [k for k in metrics if not any(len(r.get(k) or ()) for r in runs)]
+    metrics = {k: v for k, v in metrics.items() if k not in absent}
+    if not metrics:
+        raise ValueError(f"no run has any of the curves {absent}")
     taus = np.linspace(0.0, 1.0, 51)
     agg_rows, poi_rows, prof_rows, curve_rows = [], [], [], []
     results: dict[str, dict[str, Any]] = {}
     for key in metrics:
-        curves3, tasks = collect_scores(runs, key)
+        curves3, tasks = collect_scores(runs, key, task_key=task_key, bonus_key=bonus_key)
         final = {k: v[:, :, -1] for k, v in curves3.items()}
         res = {
             "tasks": tasks,
@@ -133,7 +161,10 @@ def compare_runs(
         curve_rows,
     )
     compare_plots.plot_all(results, metrics, taus, out)
-    return _table(results, metrics, reps, seed)
+    table = _table(results, metrics, reps, seed)
+    if absent:
+        table += f"\n(no run has values of {absent}: left out)"
+    return table
 
 
 def _csv(path: Path, header: list[str], rows: list[list]) -> None:

@@ -1,25 +1,36 @@
 """The experiments that ``initsets sweep`` (and anything else generic) can run, by name.
 
 An entry names an experiment's config dataclass and its run function by import path, so looking
-an experiment up imports nothing heavy until it is used. Adding an experiment is one line in
-``EXPERIMENTS`` (or one :func:`register_experiment` call). What an entry needs:
+an experiment up imports nothing heavy until it is used. Adding an experiment is one
+:func:`register_experiment` call. What an entry needs:
 
-- ``config``: a dataclass with ``method``, ``seed`` and ``env_id`` fields, a
-  ``from_dict(dict) -> config`` classmethod (tolerating unknown keys) and a ``__post_init__`` that
-  refuses bad values with a message naming them; ``dataclasses.asdict`` of it must be JSON.
+- ``config``: a dataclass with ``method`` and ``seed`` fields and the fields named by
+  ``env_key`` (the env or task: a grid axis) and ``budget_key`` (the run's length), a
+  ``from_dict(dict) -> config`` classmethod and a ``__post_init__`` that refuses bad values with
+  a message naming them; ``dataclasses.asdict`` of it must be JSON.
 - ``run``: ``run(cfg, out_dir, *, resume=True, progress=True, tensorboard=None)`` that writes
-  ``metrics.json`` into ``out_dir`` (holding ``config`` and ``episodes_done``) and continues from
-  its own checkpoint when ``resume`` is true.
+  the run's files into ``out_dir`` and continues from its own checkpoint when ``resume`` is
+  true (a thin adapter where the experiment's own function has another signature).
+- ``results``: ``results(config_dict, out_dir) -> dict | None``: the run's curves when
+  ``out_dir`` holds the *complete* run of these settings, else None (the sweep skips the
+  trials it finds complete). The dict holds ``config`` (for grouping: method, seed, env, bonus)
+  and the curve keys of ``metrics``. Leave it None for the default: ``metrics.json`` holding
+  ``config`` equal to the trial's and ``episodes_done`` equal to its ``budget_key`` value.
 - ``methods``: the import path of the tuple of valid ``method`` values.
-- ``metrics``: the ``metrics.json`` keys holding per-episode curves that ``initsets compare``
-  aggregates, with their axis labels.
+- ``metrics``: the curve keys that ``initsets compare`` aggregates, with their axis labels (the
+  first is the headline).
+- ``bonus_key`` (the dotted config path that ``--bonus`` sets, None: no bonus scale) and
+  ``bonus_methods`` (the methods it applies to; None: all).
 """
 
 from __future__ import annotations
 
 import importlib
+import json
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from gym_options.errors import suggest
@@ -49,9 +60,20 @@ class ExperimentRunner:
             "overall_true_size": "true initiation-set size",
         }
     )
-    """``metrics.json`` curve key -> axis label, compared across runs (the first is headline)."""
+    """Curve key (of ``metrics.json`` or ``results``) -> axis label, compared across runs (the
+    first is the headline)."""
     bonus_key: str | None = "learner_kwargs.bonus_scale"
     """Dotted config path that ``--bonus`` sets (None: the experiment has no bonus scale)."""
+    bonus_methods: tuple[str, ...] | None = None
+    """The methods ``--bonus`` applies to (None: every method); the others get one trial."""
+    env_key: str = "env_id"
+    """Config field of the env (task) axis: ``--env A B`` puts each one's trials in a subdir."""
+    budget_key: str = "episodes"
+    """Config field holding the run's length (episodes, environment steps)."""
+    results: str | None = None
+    """``"package.module:function"`` (see the module docstring); None: ``metrics.json``."""
+    tensorboard: bool = True
+    """Whether the run function writes TensorBoard scalars (``--tensorboard``)."""
 
     def config_class(self) -> type:
         return _load(self.config)
@@ -61,6 +83,27 @@ class ExperimentRunner:
 
     def method_names(self) -> tuple[str, ...]:
         return tuple(_load(self.methods))
+
+    def has_bonus(self, method: str) -> bool:
+        """Whether ``--bonus`` scales apply to ``method``."""
+        return self.bonus_key is not None and (
+            self.bonus_methods is None or method in self.bonus_methods
+        )
+
+    def run_results(self, config: dict[str, Any], out_dir: str | os.PathLike) -> dict | None:
+        """The curves of the complete run of ``config`` in ``out_dir``; None if not complete."""
+        if self.results is not None:
+            return _load(self.results)(config, out_dir)
+        path = Path(out_dir) / "metrics.json"
+        if not path.exists():
+            return None
+        try:
+            m = json.loads(path.read_text())
+        except json.JSONDecodeError:  # cut off mid-write
+            return None
+        if m.get("config") != config or m.get("episodes_done") != config.get(self.budget_key):
+            return None
+        return m
 
 
 EXPERIMENTS: dict[str, ExperimentRunner] = {}
@@ -73,9 +116,45 @@ def register_experiment(runner: ExperimentRunner) -> ExperimentRunner:
 
 
 _ACC = "sb3_initsets.experiments.accuracy"
+_RUNS = "sb3_initsets.experiments.runners"
 register_experiment(
     ExperimentRunner(
-        "accuracy", f"{_ACC}:AccuracyConfig", f"{_ACC}:run_accuracy", f"{_ACC}:METHODS"
+        "accuracy",
+        f"{_ACC}:AccuracyConfig",
+        f"{_ACC}:run_accuracy",
+        f"{_ACC}:METHODS",
+        bonus_methods=("optimistic-binary", "optimistic-weighted", "optimistic-gvf"),
+    )
+)
+register_experiment(
+    ExperimentRunner(
+        "manipulation",
+        "sb3_initsets.experiments.manipulation:ManipulationConfig",
+        f"{_RUNS}:run_manipulation_trial",
+        "sb3_initsets.learners.start_initiation:START_METHODS",
+        metrics={
+            "success": "training success of the chosen starts (moving average)",
+            "accuracy": "initiation accuracy over S0 (evaluations)",
+            "true_size": "true initiation-set size (evaluations)",
+        },
+        bonus_key="bonus",
+        bonus_methods=("binary", "weighted", "gvf"),  # random draws uniformly: no bonus
+        env_key="task",
+        budget_key="steps",
+        results=f"{_RUNS}:manipulation_results",
+        tensorboard=False,
+    )
+)
+register_experiment(
+    ExperimentRunner(
+        "dsc",
+        f"{_RUNS}:DSCRunConfig",
+        f"{_RUNS}:run_dsc_trial",
+        "sb3_initsets.skill_chaining.config:METHODS",
+        metrics={"eval_success": "evaluation success from the task start"},
+        bonus_key=None,  # robust DSC has no count bonus
+        results=f"{_RUNS}:dsc_results",
+        tensorboard=False,
     )
 )
 

@@ -1,7 +1,9 @@
 """Grids of experiment runs on Ray Tune (``initsets sweep``).
 
 A sweep is a list of :class:`Trial`: one registered experiment's config per grid point (method x
-seed x bonus scale x env) and the out dir of that run under the sweep's directory. Ray Tune runs
+seed x bonus scale x env or task) and the out dir of that run under the sweep's directory; the
+registry (:mod:`.registry`) says which config field is the env axis, which the bonus scale and
+how to tell a complete run, so every registered experiment sweeps the same way. Ray Tune runs
 them as a grid search whose trainable calls the experiment's own run function on the trial's out
 dir, so a trial writes exactly what a direct run writes. Tune does the scheduling (one CPU per
 trial), failure isolation (a failed trial is reported, the others go on) and the bookkeeping of
@@ -34,6 +36,8 @@ __all__ = [
     "trial_done",
     "check_settings",
     "run_sweep",
+    "run_trial",
+    "compare_trials",
     "format_plan",
 ]
 
@@ -49,6 +53,8 @@ class Trial:
     name: str
     config: dict[str, Any]
     out_dir: str
+    runner: ExperimentRunner | None = field(default=None, compare=False, repr=False)
+    """The experiment (set by :func:`plan_trials`); tells :func:`trial_done` what is complete."""
 
     def as_dict(self) -> dict[str, Any]:
         return {"name": self.name, "config": self.config, "out_dir": self.out_dir}
@@ -88,8 +94,10 @@ def plan_trials(
 
     ``base`` holds the settings shared by all trials; ``base_for(method, seed, env) -> dict``
     (the CLI's flag parser) may build them per point instead. ``bonuses`` apply to the
-    ``optimistic-`` methods only (the others have no bonus); several ``envs`` put each env's
-    trials under ``out/<env>/``. Trials are named ``<method>[-c<bonus>]-seed<k>``.
+    experiment's ``bonus_methods`` only (accuracy: the ``optimistic-`` ones; the others get one
+    trial); ``envs`` set the experiment's ``env_key`` field (``env_id``; manipulation:
+    ``task``), several put each one's trials under ``out/<env>/``. Trials are named
+    ``<method>[-c<bonus>]-seed<k>``.
     """
     runner = get_experiment(experiment) if isinstance(experiment, str) else experiment
     known = runner.method_names()
@@ -111,14 +119,14 @@ def plan_trials(
     trials = []
     for env in envs or [None]:
         for m in methods:
-            scales = bonuses if bonuses and m.startswith("optimistic") else [None]
+            scales = bonuses if bonuses and runner.has_bonus(m) else [None]
             for b in scales:
                 for s in seeds:
                     try:
                         d = dict(base_for(m, s, env) if base_for else (base or {}))
                         d.update(method=m, seed=int(s))
                         if env is not None:
-                            d["env_id"] = env
+                            d[runner.env_key] = env
                         if b is not None:
                             _set_dotted(d, runner.bonus_key, float(b))
                         cfg = cls.from_dict(d)
@@ -127,21 +135,44 @@ def plan_trials(
                     name = f"{m}{'' if b is None else f'-c{b:g}'}-seed{s}"
                     where = root / env / name if envs and len(envs) > 1 else root / name
                     cd = json.loads(json.dumps(asdict(cfg)))  # as config.json holds it
-                    trials.append(Trial(str(where.relative_to(root)), cd, str(where)))
+                    trials.append(Trial(str(where.relative_to(root)), cd, str(where), runner))
     return trials
 
 
-def trial_done(trial: Trial) -> bool:
-    """The trial's ``metrics.json`` holds all its episodes under the same settings."""
-    path = Path(trial.out_dir) / "metrics.json"
-    if not path.exists():
-        return False
-    try:
-        m = json.loads(path.read_text())
-    except json.JSONDecodeError:  # cut off mid-write
-        return False
-    return m.get("config") == trial.config and m.get("episodes_done") == trial.config.get(
-        "episodes"
+def _runner(experiment: str | ExperimentRunner) -> ExperimentRunner:
+    return get_experiment(experiment) if isinstance(experiment, str) else experiment
+
+
+def trial_done(trial: Trial, experiment: str | ExperimentRunner | None = None) -> bool:
+    """The trial's out dir holds its complete run under the same settings (the experiment's
+    ``results`` check; accuracy: ``metrics.json`` holds all its episodes)."""
+    runner = _runner(experiment) if experiment is not None else trial.runner
+    if runner is None:
+        raise ValueError(f"trial {trial.name!r} names no experiment: pass it to trial_done")
+    return runner.run_results(trial.config, trial.out_dir) is not None
+
+
+def compare_trials(
+    experiment: str | ExperimentRunner, trials: Sequence[Trial], out: str | os.PathLike, **kw: Any
+) -> str:
+    """``initsets compare`` of the complete trials (their experiment's curves) into ``out``."""
+    from sb3_initsets.experiments.compare import compare_runs
+
+    runner = _runner(experiment)
+    runs = []
+    for t in trials:
+        res = runner.run_results(t.config, t.out_dir)
+        if res is not None:
+            runs.append({**res, "dir": t.out_dir})
+    if not runs:
+        raise ValueError("no complete trials to compare")
+    return compare_runs(
+        runs,
+        out,
+        metrics=runner.metrics,
+        task_key=runner.env_key,
+        bonus_key=runner.bonus_key,
+        **kw,
     )
 
 
@@ -192,23 +223,31 @@ def _check_address(address: str, timeout: float = 3.0) -> None:
         ) from None
 
 
-def _trainable(config: dict[str, Any]) -> None:
-    """Tune's trainable: the experiment's own run function on the trial's out dir."""
-    from ray import tune
-
-    t = config["trial"]
-    runner = ExperimentRunner(**config["runner"])  # also one registered only in the driver
-    cfg = runner.config_class().from_dict(t["config"])
-    tb = config.get("tensorboard")
+def run_trial(
+    runner: ExperimentRunner, trial: Mapping[str, Any], tensorboard: str | None = None
+) -> dict[str, float]:
+    """One trial (:meth:`Trial.as_dict`) in this process: the experiment's own run function on
+    the trial's out dir; returns the last value of each of its curves. Tune's trainable."""
+    cfg = runner.config_class().from_dict(trial["config"])
     runner.run_function()(
         cfg,
-        t["out_dir"],
+        trial["out_dir"],
         resume=True,
         progress=False,
-        tensorboard=None if tb is None else str(Path(tb) / t["name"]),
+        tensorboard=None if tensorboard is None else str(Path(tensorboard) / trial["name"]),
     )
-    m = json.loads((Path(t["out_dir"]) / "metrics.json").read_text())
-    tune.report({k: m[k][-1] for k in runner.metrics if m.get(k)})
+    res = runner.run_results(trial["config"], trial["out_dir"])
+    if res is None:
+        raise RuntimeError(f"{trial['out_dir']}: the run returned but is not complete")
+    return {k: float(res[k][-1]) for k in runner.metrics if len(res.get(k) or ())}
+
+
+def _trainable(config: dict[str, Any]) -> None:
+    """Tune's trainable: :func:`run_trial`, its last values reported to Tune."""
+    from ray import tune
+
+    runner = ExperimentRunner(**config["runner"])  # also one registered only in the driver
+    tune.report(run_trial(runner, config["trial"], config.get("tensorboard")))
 
 
 _WARM_ENV = "INITSETS_SWEEP_WARM"
@@ -265,7 +304,7 @@ def _start_ray(address: str | None, cpus: int | None, warm: str | None = None) -
 
 
 def run_sweep(
-    experiment: str,
+    experiment: str | ExperimentRunner,
     trials: Sequence[Trial],
     out: str | os.PathLike,
     *,
@@ -281,30 +320,34 @@ def run_sweep(
     """
     if cpus is not None and cpus < 1:
         raise SweepError(f"--cpus must be >= 1, got {cpus}")
+    runner = _runner(experiment)
+    if tensorboard is not None and not runner.tensorboard:
+        raise SweepError(f"{runner.name} writes no TensorBoard scalars: drop --tensorboard")
+    experiment = runner.name
     out = Path(out).resolve()
     settings = check_settings(out, experiment, trials)
     report = SweepReport(list(trials))
-    todo = [t for t in trials if not trial_done(t)]
+    todo = [t for t in trials if not trial_done(t, runner)]
     report.skipped = [t.name for t in trials if t not in todo]
     if report.skipped:
         log(f"{len(report.skipped)} trial(s) already complete, not run again")
     if not todo:
         return report
     t0 = time.perf_counter()
-    ray = _start_ray(address, cpus, warm=get_experiment(experiment).run)
+    ray = _start_ray(address, cpus, warm=runner.run)
     out.mkdir(parents=True, exist_ok=True)
     settings.write_text(
         json.dumps({"experiment": experiment, "trials": {t.name: t.config for t in trials}})
     )
     try:
-        report.finished, report.failed = _fit(experiment, todo, out, tensorboard, log)
+        report.finished, report.failed = _fit(runner, todo, out, tensorboard, log)
     finally:
         ray.shutdown()
     report.seconds = time.perf_counter() - t0
     return report
 
 
-def _fit(experiment, todo, out: Path, tensorboard, log) -> tuple[list[str], dict[str, str]]:
+def _fit(runner, todo, out: Path, tensorboard, log) -> tuple[list[str], dict[str, str]]:
     from ray import tune
 
     class _Log(tune.Callback):
@@ -318,7 +361,7 @@ def _fit(experiment, todo, out: Path, tensorboard, log) -> tuple[list[str], dict
     tuner = tune.Tuner(
         tune.with_resources(_trainable, {"cpu": 1}),
         param_space={
-            "runner": asdict(get_experiment(experiment)),
+            "runner": asdict(runner),
             "tensorboard": None if tensorboard is None else str(Path(tensorboard).resolve()),
             "trial": tune.grid_search([t.as_dict() for t in todo]),
         },
@@ -353,8 +396,9 @@ def _short_error(err: BaseException) -> str:
     return lines[-1] if len(lines) > 3 else " ".join(lines)
 
 
-def format_plan(trials: Iterable[Trial]) -> str:
+def format_plan(trials: Iterable[Trial], experiment: str | ExperimentRunner | None = None) -> str:
     rows = [f"{'trial':36s} {'state':9s} out dir"]
     for t in trials:
-        rows.append(f"{t.name:36s} {'done' if trial_done(t) else 'to run':9s} {t.out_dir}")
+        state = "done" if trial_done(t, experiment) else "to run"
+        rows.append(f"{t.name:36s} {state:9s} {t.out_dir}")
     return "\n".join(rows)

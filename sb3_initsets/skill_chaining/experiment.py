@@ -14,6 +14,7 @@ Files written to ``out``:
 
 Functions:
     run_dsc: run (or resume) an experiment.
+    dsc_settings: the settings a run records (``config.json``) for given arguments.
     plot_eval_curves: mean and 95% band of evaluation success over seeds, per method.
     plot_initiation_map: the Figure-7-like map.
 """
@@ -35,7 +36,14 @@ from gym_options.errors import suggest
 from sb3_initsets.skill_chaining.config import PRESETS, DSCConfig
 from sb3_initsets.skill_chaining.dsc import RobustDSC
 
-__all__ = ["run_dsc", "plot_eval_curves", "plot_initiation_map", "read_rows", "EVAL_IDS"]
+__all__ = [
+    "run_dsc",
+    "dsc_settings",
+    "plot_eval_curves",
+    "plot_initiation_map",
+    "read_rows",
+    "EVAL_IDS",
+]
 
 #: task-start (evaluation) twin of each registered maze.
 EVAL_IDS = {
@@ -59,6 +67,43 @@ def _check_env_id(env_id: str) -> None:
     if env_id not in gym.registry:
         known = [k for k in gym.registry if k.startswith("InitSet-")]
         raise ValueError(f"Unknown env id {env_id!r}.{suggest(env_id, known)}")
+
+
+def _settings(
+    env_id: str,
+    method: str,
+    episodes: int,
+    seed: int,
+    preset: str,
+    overrides: dict[str, Any] | None,
+) -> tuple[DSCConfig, dict[str, Any]]:
+    cfg = _config(preset, method, overrides)
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be a positive int, got {episodes!r}")
+    _check_env_id(env_id)
+    settings = {
+        "env_id": env_id,
+        "method": method,
+        "seed": seed,
+        "preset": preset,
+        "episodes": episodes,
+        "config": cfg.to_dict(),
+    }
+    return cfg, settings
+
+
+def dsc_settings(
+    env_id: str,
+    method: str,
+    episodes: int,
+    seed: int,
+    *,
+    preset: str = "paper",
+    overrides: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The settings :func:`run_dsc` records in ``config.json`` (and its checkpoints) for these
+    arguments; raises ValueError for a bad one, as ``run_dsc`` does."""
+    return _settings(env_id, method, episodes, seed, preset, overrides)[1]
 
 
 def make_dsc(env_id: str, cfg: DSCConfig, seed: int) -> RobustDSC:
@@ -92,18 +137,7 @@ def run_dsc(
     from sb3_initsets.common.rundir import RunDir
     from sb3_initsets.skill_chaining import resume as ckpt
 
-    cfg = _config(preset, method, overrides)
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes must be a positive int, got {episodes!r}")
-    _check_env_id(env_id)
-    settings = {
-        "env_id": env_id,
-        "method": method,
-        "seed": seed,
-        "preset": preset,
-        "episodes": episodes,
-        "config": cfg.to_dict(),
-    }
+    cfg, settings = _settings(env_id, method, episodes, seed, preset, overrides)
     run = RunDir(
         out,
         settings,

@@ -37,7 +37,7 @@ NOT_RUN: dict[str, dict[int, str]] = {
     "runs.md": {0: "a template: `...` stands for the experiment's own code"},
     "sweep.md": {
         0: "starts Ray; tests/sb3_initsets/test_sweep.py runs plan_trials and run_sweep",
-        1: "registers a hypothetical experiment module (the page's how-to)",
+        1: "the registry's own manipulation entry, abridged (the page's how-to)",
     },
 }
 

@@ -21,9 +21,10 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from sb3_initsets.experiments.manipulation import ManipulationConfig, run_manipulation
+from sb3_initsets.experiments import manipulation
+from sb3_initsets.experiments.manipulation import ManipulationConfig
+from sb3_initsets.skill_chaining import experiment as dsc_experiment
 from sb3_initsets.skill_chaining.config import METHODS as DSC_METHODS
-from sb3_initsets.skill_chaining.experiment import dsc_settings, run_dsc
 
 __all__ = [
     "run_manipulation_trial",
@@ -53,7 +54,7 @@ def run_manipulation_trial(
     """:func:`~.manipulation.run_manipulation` (which writes no TensorBoard scalars)."""
     if tensorboard is not None:
         raise ValueError("the manipulation experiment writes no TensorBoard scalars")
-    return run_manipulation(cfg, out_dir, resume=resume, progress=progress)
+    return manipulation.run_manipulation(cfg, out_dir, resume=resume, progress=progress)
 
 
 def manipulation_results(config: dict[str, Any], out_dir: str | os.PathLike) -> dict | None:
@@ -81,7 +82,7 @@ def manipulation_results(config: dict[str, Any], out_dir: str | os.PathLike) -> 
 # -- robust deep skill chaining -----------------------------------------------------------------
 @dataclass
 class DSCRunConfig:
-    """The arguments of one ``initsets dsc`` run (:func:`run_dsc`), validated as it does."""
+    """The arguments of one ``initsets dsc`` run (:func:`~sb3_initsets.skill_chaining.experiment.run_dsc`), validated as it does."""
 
     env_id: str = "InitSet-PointMediumMaze-v0"
     method: str = "weighted"
@@ -113,8 +114,8 @@ class DSCRunConfig:
         self.settings()  # refuses a bad preset, override, episode count or env id
 
     def settings(self) -> dict[str, Any]:
-        """What :func:`run_dsc` records in ``config.json`` for these arguments."""
-        return dsc_settings(
+        """What :func:`~sb3_initsets.skill_chaining.experiment.run_dsc` records in ``config.json`` for these arguments."""
+        return dsc_experiment.dsc_settings(
             self.env_id,
             self.method,
             self.episodes,
@@ -142,10 +143,10 @@ def run_dsc_trial(
     progress: bool = True,
     tensorboard: str | os.PathLike | None = None,
 ) -> Any:
-    """:func:`run_dsc` with ``cfg``'s arguments (it writes no TensorBoard scalars)."""
+    """:func:`~sb3_initsets.skill_chaining.experiment.run_dsc` with ``cfg``'s arguments (it writes no TensorBoard scalars)."""
     if tensorboard is not None:
         raise ValueError("the dsc experiment writes no TensorBoard scalars")
-    return run_dsc(
+    return dsc_experiment.run_dsc(
         cfg.env_id,
         cfg.method,
         cfg.episodes,
@@ -163,8 +164,6 @@ def run_dsc_trial(
 def dsc_results(config: dict[str, Any], out_dir: str | os.PathLike) -> dict | None:
     """``config`` and ``eval_success`` (per evaluation episode) of the complete run in
     ``out_dir``."""
-    from sb3_initsets.skill_chaining.experiment import eval_curve, read_rows
-
     out = Path(out_dir)
     latest = _json(out / "checkpoint" / "LATEST")
     if not latest or latest.get("step") != config.get("episodes"):
@@ -176,7 +175,7 @@ def dsc_results(config: dict[str, Any], out_dir: str | os.PathLike) -> dict | No
     if _json(out / "config.json") != want or not (out / "episodes.jsonl").exists():
         return None
     res: dict[str, Any] = {"config": config}
-    _, success = eval_curve(read_rows(out))
+    _, success = dsc_experiment.eval_curve(dsc_experiment.read_rows(out))
     if len(success):
         res["eval_success"] = success.tolist()
     return res

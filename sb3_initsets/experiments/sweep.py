@@ -368,6 +368,11 @@ def _fit(runner, todo, out: Path, tensorboard, log) -> tuple[list[str], dict[str
         tune_config=tune.TuneConfig(
             trial_name_creator=lambda tr: safe[tr.config["trial"]["name"]],
             trial_dirname_creator=lambda tr: safe[tr.config["trial"]["name"]],
+            # a finished trial's worker runs the next one: no new actor, no second import
+            # (Ray 2.61 starts a fresh actor per trial otherwise: 2-4 s between trials here).
+            # Every run seeds everything itself, so a reused process computes the same files
+            # (checked by tests/sb3_initsets/test_sweep.py and benchmarks/bench_ray_sweep.py).
+            reuse_actors=True,
         ),
         run_config=tune.RunConfig(
             name=time.strftime("sweep-%Y%m%d-%H%M%S"),

@@ -166,7 +166,8 @@ def test_known_answer_lever_scripted_controller() -> None:
     # with the reference's labelling (s_1..s_T, raw inputs) the refit classifier predicts
     # every start negative here (measured: accuracy 0.69-0.70 = the all-negative rate, see
     # docs/results-manipulation.md); labelling s_0 too and standardising the inputs passes
-    # (measured seeds 0 / 1: success 0.815 / 0.875, best accuracy 0.876 / 0.824)
+    # (measured seeds 0 / 1 / 2: success 0.730 / 0.860 / 0.750, best accuracy 0.868 / 0.812 /
+    # 0.876; with the reference's classifier 0.420 / 0.455 / 0.325 and 0.704 / 0.700 / 0.696)
     kw = {"standardize": True, "label_start": True}
     res = run_scripted(
         "lever", "binary", episodes=300, rollouts=rollouts, seed=0, classifier_kwargs=kw

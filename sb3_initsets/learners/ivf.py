@@ -288,24 +288,32 @@ class IVF:
         idx = (
             (self.pos + np.arange(n)) % cap if self.pos + n > cap else slice(self.pos, self.pos + n)
         )
+        if not self.discrete and next_action is not None:
+            self._next_action[idx] = self._check_batch(
+                "next_action", next_action, (self.action_dim,), n
+            )
+        self._write(idx, n, (o, g, a, no, c, d), has_next_action=next_action is not None)
+
+    def _write(
+        self, idx: slice | np.ndarray, n: int, rows: tuple[Any, ...], *, has_next_action: bool
+    ) -> None:
+        """Store ``n`` checked rows ``(obs, goal, action, next_obs, cumulant, done)`` at ``idx``
+        (the ``n`` slots after ``pos``) and advance."""
+        obs, goal, action, next_obs, cumulant, done = rows
         for k in self.keys:
-            self._obs[k][idx] = o[k]
-            self._next_obs[k][idx] = no[k]
-        self._goal[idx] = g
-        self._action[idx] = a
-        self._cumulant[idx] = c
-        self._done[idx] = d
+            self._obs[k][idx] = obs[k]
+            self._next_obs[k][idx] = next_obs[k]
+        self._goal[idx] = goal
+        self._action[idx] = action
+        self._cumulant[idx] = cumulant
+        self._done[idx] = done
         if not self.discrete:
-            if next_action is not None:
-                self._next_action[idx] = self._check_batch(
-                    "next_action", next_action, (self.action_dim,), n
-                )
-            self._has_next_action[idx] = next_action is not None
+            self._has_next_action[idx] = has_next_action
         if self.tree is not None:
-            ids = np.arange(self.pos, self.pos + n) % cap
+            ids = np.arange(self.pos, self.pos + n) % self.buffer_size
             self.tree.update(ids, np.full(n, self._max_priority))
-        self.pos = (self.pos + n) % cap
-        self.size = min(self.size + n, cap)
+        self.pos = (self.pos + n) % self.buffer_size
+        self.size = min(self.size + n, self.buffer_size)
 
     def _append(
         self,
@@ -328,19 +336,8 @@ class IVF:
             self.add(obs, goal, action, next_obs, cumulant, done)
             return
         sl = slice(self.pos, self.pos + n)
-        for k in self.keys:
-            self._obs[k][sl] = obs[k]
-            self._next_obs[k][sl] = next_obs[k]
-        self._goal[sl] = goal
-        self._action[sl] = action
-        self._cumulant[sl] = cumulant
-        self._done[sl] = done
-        if not self.discrete:
-            self._has_next_action[sl] = False
-        if self.tree is not None:
-            self.tree.update(np.arange(self.pos, self.pos + n), np.full(n, self._max_priority))
-        self.pos = (self.pos + n) % self.buffer_size
-        self.size = min(self.size + n, self.buffer_size)
+        rows = (obs, goal, action, next_obs, cumulant, done)
+        self._write(sl, n, rows, has_next_action=False)
 
     # -- tensors -------------------------------------------------------------------------
     def _t(self, x: np.ndarray) -> torch.Tensor:

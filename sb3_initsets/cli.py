@@ -177,6 +177,9 @@ def _manipulation_config(
         overrides["bonus"] = bonus
     if args.eval_every is not None:
         overrides["eval_every"] = args.eval_every
+    for flag in ("standardize_inputs", "label_start"):
+        if getattr(args, flag, False):
+            overrides[flag] = True
     return ManipulationConfig.from_preset(args.preset, **overrides)
 
 
@@ -302,6 +305,16 @@ def _add_manipulation_args(p: argparse.ArgumentParser, *, sweep: bool = False) -
         p.add_argument("--seed", type=int, default=0)
     p.add_argument("--preset", choices=list(PRESETS), default="paper")
     p.add_argument("--eval-every", type=int, default=None, help="episodes between evaluations")
+    p.add_argument(
+        "--standardize-inputs",
+        action="store_true",
+        help="classifier inputs standardised by its examples (not in the reference)",
+    )
+    p.add_argument(
+        "--label-start",
+        action="store_true",
+        help="label each trajectory's first observation too (the reference labels s_1..s_T)",
+    )
     if not sweep:
         p.add_argument(
             "--out", required=True, help="run directory (resumed if it has a checkpoint)"

@@ -92,6 +92,12 @@ class ManipulationConfig:
     """TD3 updates per environment step."""
     max_trajectories: int = 100
     """Trajectories kept per class for the classifier."""
+    standardize_inputs: bool = False
+    """Classifier inputs standardised by the stored examples (off in the reference; see
+    :class:`~sb3_initsets.learners.start_initiation.TrajectoryClassifier`)."""
+    label_start: bool = False
+    """Also label each trajectory's first observation (off in the reference, which labels
+    s_1..s_T only; the selector scores s_0)."""
     ivf_learning_starts: int = 1024
     ivf_updates: int = 1
     """IVF TD(0) minibatch updates per episode once it holds ivf_learning_starts transitions."""
@@ -170,6 +176,8 @@ def make_selector(
     max_trajectories: int = 100,
     ivf_learning_starts: int = 1024,
     ivf_updates: int = 1,
+    standardize_inputs: bool = False,
+    label_start: bool = False,
     seed: int = 0,
 ) -> StartStateSelector:
     """The learner of ``method`` and the selector over ``domain``'s start states."""
@@ -179,7 +187,11 @@ def make_selector(
         domain.options[0].goal,
         method=method,
         gestation=gestation,
-        classifier_kwargs={"max_trajectories": max_trajectories},
+        classifier_kwargs={
+            "max_trajectories": max_trajectories,
+            "standardize": standardize_inputs,
+            "label_start": label_start,
+        },
         ivf_learning_starts=ivf_learning_starts,
         ivf_updates=ivf_updates,
         seed=seed,
@@ -296,6 +308,8 @@ def run_manipulation(
         max_trajectories=cfg.max_trajectories,
         ivf_learning_starts=cfg.ivf_learning_starts,
         ivf_updates=cfg.ivf_updates,
+        standardize_inputs=cfg.standardize_inputs,
+        label_start=cfg.label_start,
         seed=cfg.seed,
     )
     env = SelectedStarts(domain, selector)

@@ -87,6 +87,26 @@ def test_cli_refuses_bad_values_naming_them(capsys: pytest.CaptureFixture) -> No
     assert "invalid choice: 'dor'" in capsys.readouterr().err
 
 
+def test_classifier_options_reach_the_learner_from_the_cli() -> None:
+    from sb3_initsets.cli import _manipulation_config, build_parser
+    from sb3_initsets.experiments.manipulation import make_domain, make_selector
+
+    argv = ["manipulation", "--task", "lever", "--method", "binary", "--out", "unused"]
+    args = build_parser().parse_args([*argv, "--standardize-inputs", "--label-start"])
+    cfg = _manipulation_config(args, args.method, args.seed, args.task)
+    assert cfg.standardize_inputs and cfg.label_start
+    plain = build_parser().parse_args(argv)
+    ref = _manipulation_config(plain, plain.method, plain.seed, plain.task)
+    assert not ref.standardize_inputs and not ref.label_start  # the reference by default
+    domain = make_domain("lever", horizon=5)
+    try:
+        sel = make_selector(domain, "binary", bonus=0.0, standardize_inputs=True, label_start=True)
+    finally:
+        domain.close()
+    clf = sel.scorer.classifier
+    assert clf.standardize and clf.label_start
+
+
 def test_resume_with_different_settings_is_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:

@@ -92,3 +92,61 @@ def test_optimistic_learner_keeps_counts_and_bonus_settings_through_save_load(tm
     # and the loaded counts still grow
     M.record_rollout(0, x[:2], g[0], np.zeros(1, int), False, keys=["a", "z"])
     assert M.optimism.counts.counts[("a", 0)] == 4
+
+
+# -- found by mutation testing (make mutate MUTANTS=bonus): settings and inputs no test reached --
+@pytest.mark.parametrize("n_options", [0, -1, True, 1.5])
+def test_count_bonus_refuses_a_bad_option_count_naming_it(n_options) -> None:
+    from sb3_initsets.learners.optimism import CountBonus
+
+    with pytest.raises(ValueError, match=f"n_options must be a positive int, got {n_options!r}"):
+        CountBonus(n_options, 0.1)
+
+
+def test_count_bonus_scale_zero_is_allowed_and_negative_refused() -> None:
+    from sb3_initsets.learners.optimism import CountBonus
+
+    assert CountBonus(1, 0.0).bonus([(0,)], 0).tolist() == [0.0]
+    with pytest.raises(ValueError, match="bonus scale must be >= 0, got -0.5"):
+        CountBonus(1, -0.5)
+
+
+def test_out_of_range_option_error_names_the_first_bad_option() -> None:
+    from sb3_initsets.learners.optimism import CountBonus
+
+    with pytest.raises(ValueError, match=r"option 3 is out of range 0\.\.2"):
+        CountBonus(3, 0.1).n([(0,), (1,), (2,)], [0, 3, 1])
+
+
+def test_optimism_defaults_to_the_gvf_scale_and_keys_dict_observations_per_row() -> None:
+    from sb3_initsets.learners.optimism import OPTIMISM_SCALES
+
+    opt = Optimism(2)
+    assert opt.scale == OPTIMISM_SCALES["gvf"]
+    seen = []
+    opt = Optimism(2, key_fn=lambda o: seen.append(o) or (float(o["a"][0]), float(o["b"][0])))
+    obs = {"a": np.array([[1.0], [2.0], [3.0]]), "b": np.array([[4.0], [5.0], [6.0]])}
+    assert opt.keys_of(obs, None) == [(1.0, 4.0), (2.0, 5.0), (3.0, 6.0)]
+    assert all(set(o) == {"a", "b"} for o in seen) and len(seen) == 3
+
+
+def test_competence_bonus_applies_for_scales_below_one() -> None:
+    """A competence scale of 0.5 (not only >= 1) adds 0.5 * |V - V_target|, and it needs the
+    observations, goals and IVF (each one missing is refused)."""
+
+    class FakeIVF:
+        def competence_progress(self, obs, goals):
+            return np.array([0.4, 0.2])
+
+    opt = Optimism(1, scale=0.0, competence_scale=0.5)
+    keys, obs, goals = [(0,), (1,)], np.zeros((2, 1)), np.zeros((2, 1))
+    np.testing.assert_allclose(
+        opt.bonus(keys, [0, 0], obs=obs, goals=goals, ivf=FakeIVF()), [0.2, 0.1]
+    )
+    for kw in (
+        {"obs": obs, "goals": goals},
+        {"obs": obs, "ivf": FakeIVF()},
+        {"goals": goals, "ivf": FakeIVF()},
+    ):
+        with pytest.raises(ValueError, match="competence progress needs obs=, goals= and ivf="):
+            opt.bonus(keys, [0, 0], **kw)

@@ -150,3 +150,9 @@ def test_competence_bonus_applies_for_scales_below_one() -> None:
     ):
         with pytest.raises(ValueError, match="competence progress needs obs=, goals= and ivf="):
             opt.bonus(keys, [0, 0], **kw)
+
+
+def test_optimism_keys_array_observations_per_row() -> None:
+    opt = Optimism(1, key_fn=lambda o: tuple(np.asarray(o).tolist()))
+    assert opt.keys_of(np.array([[1.0, 2.0], [3.0, 4.0]]), None) == [(1.0, 2.0), (3.0, 4.0)]
+    assert opt.keys_of(None, [("given",)]) == [("given",)]

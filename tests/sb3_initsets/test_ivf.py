@@ -299,3 +299,30 @@ def test_unchecked_append_stores_what_add_stores(discrete):
     if not discrete:
         np.testing.assert_array_equal(fast._has_next_action, checked._has_next_action)
     np.testing.assert_array_equal(fast.tree[np.arange(5)], checked.tree[np.arange(5)])
+
+
+# -- found by mutation testing (make mutate MUTANTS=ivf_target) ---------------------------------
+def test_prioritized_update_writes_the_td_error_priorities_and_keeps_the_max_for_new_rows():
+    """Every row identical, so every sampled row has the same target y and value v: the
+    leaves the update touched hold (|y - v| + eps) ** alpha, the untouched ones the initial
+    max priority 1, and a row added afterwards gets max(1, that) (the running maximum)."""
+    alpha, eps = 0.7, 1e-3
+    ivf = _toy_ivf(
+        gamma=0.9, batch_size=4, buffer_size=8, prioritized=True, alpha=alpha, priority_eps=eps
+    )
+    o = np.full((4, 3), 0.5, np.float32)
+    g = np.ones((4, 2), np.float32)
+    a = np.full(4, 1)
+    ivf.add(o, g, a, np.full((4, 3), 0.25, np.float32), np.full(4, 0.3), np.zeros(4))
+    v = float(ivf.value(o[:1], g[:1], actions=a[:1])[0])  # before the step
+    y = ivf.update(1)["target"]
+    want = (abs(y - v) + eps) ** alpha
+    leaves = ivf.tree[np.arange(4)]
+    touched = ~np.isclose(leaves, 1.0)
+    assert touched.any()
+    np.testing.assert_allclose(leaves[touched], want, rtol=1e-4)
+    ivf.add(o[:1], g[:1], a[:1], o[:1], np.zeros(1), np.zeros(1))
+    assert ivf.tree[np.array([4])][0] == pytest.approx(max(1.0, want))
+    assert ivf.n_updates == 1
+    ivf.update(3)
+    assert ivf.n_updates == 4  # one per gradient step

@@ -130,6 +130,8 @@ FOCUSED: dict[str, tuple[str, list[str], str]] = {
         [
             T + "test_ivf_loss.py",
             T + "test_ivf.py::test_td_target_is_cumulant_plus_discounted_target_value",
+            T + "test_ivf.py::"
+            "test_prioritized_update_writes_the_td_error_priorities_and_keeps_the_max_for_new_rows",
         ],
         "*ǁ_step__*,*ǁ_gather__*,*ǁ_q__*,*ǁ_policy_actions__*",
     ),

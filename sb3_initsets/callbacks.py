@@ -547,19 +547,6 @@ class InitiationClassifierCallback(_OptionCallback):
             )
         return out
 
-    def _time_left(self, infos: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray]:
-        """Fractions of the horizon left at s and at s' (``[N, 1]``), from the step's infos."""
-        try:
-            left = np.array([info["steps_left"] for info in infos], np.float32)
-            horizon = np.array([info["horizon"] for info in infos], np.float32)
-        except KeyError:
-            raise KeyError(
-                "IVFCallback(time_aware=True) needs info['steps_left'] and info['horizon'] "
-                "(the OptionExecution view reports them); pass time_aware=False for an env "
-                "without them"
-            ) from None
-        return ((left + 1.0) / horizon)[:, None], (left / horizon)[:, None]
-
     def _on_training_end(self) -> None:
         if self.save_path:
             self.save(self.save_path)

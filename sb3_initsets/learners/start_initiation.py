@@ -192,7 +192,8 @@ class TrajectoryClassifier:
             return {}
         x, y = self.examples()
         if self.standardize:
-            x = self._standardized(x, refresh=True)
+            self._set_stats(x)
+            x = self._standardized(x)
             if value_fn is not None:  # the IVF reads raw observations
                 raw_value_fn = value_fn
 
@@ -221,12 +222,15 @@ class TrajectoryClassifier:
         x = np.asarray(obs, self.observation_space.dtype)
         return self.model.predict_proba(self._standardized(x) if self.standardize else x)
 
-    def _standardized(self, x: np.ndarray, refresh: bool = False) -> np.ndarray:
-        """``(x - mean) / std`` by the stored examples' statistics (``refresh``: recompute)."""
-        if refresh or self.mean is None:
-            ex, _ = self.examples()
-            sd = ex.std(0)
-            self.mean, self.std = ex.mean(0), np.where(sd > 1e-6, sd, 1.0)
+    def _set_stats(self, examples: np.ndarray) -> None:
+        sd = examples.std(0)
+        self.mean, self.std = examples.mean(0), np.where(sd > 1e-6, sd, 1.0)
+
+    def _standardized(self, x: np.ndarray) -> np.ndarray:
+        """``(x - mean) / std`` by the statistics of the last fit's examples (after a checkpoint
+        load, recomputed from the stored examples, which are that fit's)."""
+        if self.mean is None:
+            self._set_stats(self.examples()[0])
         return ((x - self.mean) / self.std).astype(self.observation_space.dtype)
 
     def _raw(self, x: np.ndarray) -> np.ndarray:

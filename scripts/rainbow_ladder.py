@@ -57,6 +57,7 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "plain+double+dueling": ("rainbow", {**_PLAIN, "double_q": True, "dueling": True}),
     "full": ("rainbow", _FULL),
     "full-noisy": ("rainbow", {"noisy": False}),
+    "full+eps": ("rainbow", {}),  # noisy nets plus DQN's epsilon schedule (noisy_epsilon)
     "full-sigma2": ("rainbow", {"noisy_std": 2.0}),
     "full-c51": ("rainbow", {"distributional": False}),
     "full-per": ("rainbow", {"prioritized_replay": False}),
@@ -126,6 +127,8 @@ def run_one(variant: str, seed: int, out: Path, args: argparse.Namespace) -> dic
         checkpoint_every=0,
         policy_kwargs={"net_arch": args.net, **kw},
     )
+    if variant == "full+eps":
+        overrides["noisy_epsilon"] = True
     cfg = AccuracyConfig.from_preset(args.preset, **overrides)
     probe = GreedyProbe(cfg)
     t = time.perf_counter()

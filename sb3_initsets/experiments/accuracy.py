@@ -128,7 +128,11 @@ class AccuracyConfig:
     epsilon_start: float = 1.0
     epsilon_end: float = 0.05
     epsilon_decay_episodes: int = 10
-    """DQN only: linear epsilon-greedy schedule over sweeps (RainbowDQN explores by its noise)."""
+    """DQN: linear epsilon-greedy schedule over sweeps (RainbowDQN explores by its noise)."""
+    noisy_epsilon: bool = False
+    """RainbowDQN with noisy nets: act epsilon-greedily on top of the noise too, with the same
+    schedule. Off by default (the reference's explorer is greedy); a measured deviation: the
+    noisy nets of a fresh network barely explore in the first sweeps (docs/results.md)."""
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
     """Overrides of :class:`GoalPolicy` (defaults: Table 3 -- lr 1e-4, Adam eps 1.5e-4, batch 32,
     one update per 4 appended transitions after 1,024, target copy every 32,000, 3-step, PER
@@ -519,7 +523,8 @@ def run_accuracy(
         initiated_steps = 0
         if policy is not None:
             # noisy nets explore by themselves; anything else is epsilon-greedy
-            policy.epsilon = 0.0 if policy.noisy else _epsilon(cfg, ep)
+            noisy_only = policy.noisy and not cfg.noisy_epsilon
+            policy.epsilon = 0.0 if noisy_only else _epsilon(cfg, ep)
             act = lambda b: policy.act(b)  # noqa: E731
         else:
             act = lambda b, ep=ep: policy_act(b, ep)  # noqa: E731

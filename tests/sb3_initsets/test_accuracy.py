@@ -294,3 +294,37 @@ def test_presets_and_protocol_refusals(tmp_path) -> None:
         match=f"accuracy protocol version 1; this library runs version {PROTOCOL_VERSION}",
     ):
         AccuracyConfig.from_dict(old)
+
+
+class EpsilonProbe(ScriptedLearner):
+    """Records the option policy's epsilon at each sweep's update."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.epsilons: list[float] = []
+
+    def record_hindsight(self, observations, goal, actions):
+        pass
+
+    def update(self, policy=None, *, n_updates=None):
+        self.epsilons.append(policy.__self__.epsilon)
+        return super().update(policy, n_updates=n_updates)
+
+
+@pytest.mark.parametrize("noisy_epsilon", [False, True])
+def test_noisy_epsilon_puts_the_schedule_on_top_of_noisy_nets(noisy_epsilon: bool) -> None:
+    cfg = AccuracyConfig(
+        env_id=ENV,
+        method="always",
+        agent="rainbow",
+        noisy_epsilon=noisy_epsilon,
+        epsilon_start=0.9,
+        epsilon_end=0.1,
+        epsilon_decay_episodes=2,
+        start_state_stride=13,
+        **{**TINY, "episodes": 3},
+    )
+    probe = EpsilonProbe()
+    run_accuracy(cfg, None, progress=False, learner=probe)
+    expect = [0.9, 0.5, 0.1] if noisy_epsilon else [0.0, 0.0, 0.0]
+    assert probe.epsilons == pytest.approx(expect)

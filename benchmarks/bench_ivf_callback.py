@@ -15,6 +15,7 @@ baseline and flatter the overhead.
 from __future__ import annotations
 
 import argparse
+import json
 import time
 
 import gymnasium as gym
@@ -43,10 +44,15 @@ def main() -> None:
     p.add_argument("--gradient-steps", type=int, default=4, help="IVFCallback(gradient_steps=...)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--repeats", type=int, default=3, help="alternating pairs of runs")
+    p.add_argument(
+        "--also",
+        default=None,
+        help="JSON ivf_kwargs of a second callback run in each repeat (e.g. former defaults)",
+    )
     a = p.parse_args()
     torch.set_num_threads(a.threads)
     run(300, None, a.seed)  # warm-up (imports, first-call allocations)
-    bases, withs, cpu_bases, cpu_withs = [], [], [], []
+    bases, withs, cpu_bases, cpu_withs, also_cpu = [], [], [], [], []
     for _ in range(a.repeats):
         wall, cpu = run(a.steps, None, a.seed)
         bases.append(wall)
@@ -55,6 +61,12 @@ def main() -> None:
         wall, cpu = run(a.steps, cb, a.seed)
         withs.append(wall)
         cpu_withs.append(cpu)
+        if a.also:
+            kw = json.loads(a.also)
+            cb2 = IVFCallback(
+                train_freq=a.train_freq, gradient_steps=a.gradient_steps, ivf_kwargs=kw
+            )
+            also_cpu.append(run(a.steps, cb2, a.seed))
     base, with_cb = float(np.median(bases)), float(np.median(withs))
     print(
         f"DQN on InitSet-FourRooms-Symbolic-v0, {a.steps} steps, torch threads {a.threads}, "
@@ -73,6 +85,12 @@ def main() -> None:
         f"CPU time: {cpu_base:.2f} s vs {cpu_with:.2f} s, overhead {cpu_with / cpu_base - 1:+.1%}  "
         f"(per pair: {pairs})"
     )
+    if also_cpu:
+        w2, c2 = (float(np.median([r[i] for r in also_cpu])) for i in (0, 1))
+        print(
+            f"with ivf_kwargs={a.also}: wall {w2 / base - 1:+.1%}, CPU {c2 / cpu_base - 1:+.1%} "
+            "over DQN.learn"
+        )
 
 
 if __name__ == "__main__":

@@ -42,6 +42,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from gym_options.errors import suggest
+from sb3_initsets.common.nstep import NStepWindows
 from sb3_initsets.common.serialization import load, save
 from sb3_initsets.learners.classifiers import InitiationClassifier
 from sb3_initsets.learners.ivf import IVF, TIME_LEFT_KEY
@@ -58,10 +59,26 @@ _KEYS = ("achieved_goal", "desired_goal", "observation")
 
 #: IVF settings of IVFCallback unless ``ivf_kwargs`` overrides them. gamma 1: V is the
 #: probability of success within the option's horizon (cut-offs count as failures), the figure
-#: a Monte Carlo rollout measures; learning rate 1e-3 and target rate 0.05 (10x Table 4's) let
-#: the IVF follow the option policy within a few thousand updates (docs/learners.md has the
-#: measurements behind them).
-CALLBACK_IVF_DEFAULTS: dict[str, Any] = {"gamma": 1.0, "learning_rate": 1e-3, "tau": 0.05}
+#: a Monte Carlo rollout measures; learning rate 3e-3, batch 128 and target rate 0.05 let the
+#: IVF follow the option policy within a few thousand updates; the cross-entropy loss keeps a
+#: saturated sigmoid learning where the squared error stalls at 0 (docs/learners.md has the
+#: measurements behind each).
+CALLBACK_IVF_DEFAULTS: dict[str, Any] = {
+    "gamma": 1.0,
+    "learning_rate": 3e-3,
+    "tau": 0.05,
+    "batch_size": 128,
+    "loss": "bce",
+}
+#: The defaults before 2026-12-15 (MSE, batch 32, learning rate 1e-3): the scripts'
+#: ``--base former`` reproduces the measurements docs/learners.md quotes for them.
+FORMER_CALLBACK_IVF_DEFAULTS: dict[str, Any] = {
+    "gamma": 1.0,
+    "learning_rate": 1e-3,
+    "tau": 0.05,
+    "batch_size": 32,
+    "loss": "mse",
+}
 
 
 def option_spaces(observation_space: spaces.Space, owner: str) -> tuple[spaces.Dict, spaces.Box]:
@@ -167,7 +184,8 @@ class IVFCallback(_OptionCallback):
     :param ivf: an existing IVF to keep training (its spaces must match the model's); default
         builds one from the model's spaces in ``_init_callback``.
     :param ivf_kwargs: IVF constructor arguments, over :data:`CALLBACK_IVF_DEFAULTS` (gamma 1,
-        learning rate 1e-3, tau 0.05) and Table 4's defaults for the rest.
+        learning rate 3e-3, tau 0.05, batch 128, cross-entropy loss) and Table 4's defaults for
+        the rest.
     :param train_freq: run IVF updates every ``train_freq`` env steps (callback calls).
     :param gradient_steps: minibatch updates each time. The default, 4 every 32 steps, is 1/8
         update per transition, sampled and converted in one batch; ``train_freq=16`` gives
@@ -186,6 +204,10 @@ class IVFCallback(_OptionCallback):
         success probability of the option started at s.
     :param learning_starts: first update once the IVF replay holds this many transitions
         (default: the IVF batch size).
+    :param n_step: length of the IVF's TD target: ``n_step`` cumulants, then the bootstrap
+        (:class:`~sb3_initsets.common.nstep.NStepWindows`; needs gamma 1, where the cumulant-only
+        target needs no per-step discount). 1 is the paper's TD(0); at least the option's
+        horizon is the Monte Carlo return of the behaviour policy.
     :param bootstrap: ``"policy"`` bootstraps with the model's greedy action at s' (evaluates
         the option policy being learned; the IVF's ``policy`` is set to it too), ``"ivf"`` with
         the IVF's own argmax (discrete only).
@@ -205,6 +227,7 @@ class IVFCallback(_OptionCallback):
         train_freq: int = 32,
         gradient_steps: int = 4,
         learning_starts: int | None = None,
+        n_step: int = 1,
         bootstrap: str = "policy",
         horizon_is_failure: bool = True,
         time_aware: bool | None = None,
@@ -224,6 +247,9 @@ class IVFCallback(_OptionCallback):
         self.ivf_kwargs = dict(ivf_kwargs or {})
         self.train_freq, self.gradient_steps = int(train_freq), int(gradient_steps)
         self.learning_starts = learning_starts
+        if isinstance(n_step, bool) or not isinstance(n_step, (int, np.integer)) or n_step < 1:
+            raise ValueError(f"n_step must be a positive int, got {n_step!r}")
+        self.n_step = int(n_step)
         self.bootstrap = bootstrap
         self.horizon_is_failure = bool(horizon_is_failure)
         self._time_aware_arg = time_aware
@@ -269,6 +295,14 @@ class IVFCallback(_OptionCallback):
             self.ivf.policy = self.greedy_policy
         if self.learning_starts is None:
             self.learning_starts = self.ivf.batch_size
+        if self.n_step > 1 and self.ivf.gamma != 1.0:
+            raise ValueError(
+                f"IVFCallback(n_step={self.n_step}) needs the IVF's gamma 1 (the default), got "
+                f"gamma {self.ivf.gamma}; use n_step=1 for a discounted IVF"
+            )
+        self._windows = (
+            NStepWindows(self.n_step, self.model.get_env().num_envs) if self.n_step > 1 else None
+        )
         self._checked_add = False  # the first step's transitions go through the checked add
 
     def _on_step(self) -> bool:
@@ -303,7 +337,11 @@ class IVFCallback(_OptionCallback):
         obs = {k: last[k] for k in keys}
         if self.time_aware:
             obs[TIME_LEFT_KEY], nxt[TIME_LEFT_KEY] = self._time_left(infos)
-        if self._checked_add:
+        if self._windows is not None:  # n-step rows, as their windows close
+            rows = self._windows.push(obs, last["desired_goal"], actions, nxt, c, done, dones)
+            if rows is not None:
+                self.ivf.add(*rows)
+        elif self._checked_add:
             self.ivf._append(obs, last["desired_goal"], actions, nxt, c, done)
         else:
             self.ivf.add(obs, last["desired_goal"], actions, nxt, c, done)

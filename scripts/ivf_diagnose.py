@@ -27,13 +27,26 @@ import numpy as np
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_initsets.callbacks import IVFCallback
+from sb3_initsets.callbacks import FORMER_CALLBACK_IVF_DEFAULTS, IVFCallback
 from sb3_initsets.evaluation import start_state_success, start_state_values, value_error
 
 ALL_SETTINGS = {
     "default": {},
     "no time input": {"time_aware": False},
     "bce": {"ivf_kwargs": {"loss": "bce"}},
+    "former default (batch 32, lr 1e-3, MSE)": {"ivf_kwargs": FORMER_CALLBACK_IVF_DEFAULTS},
+    "batch 128, lr 3e-3": {"ivf_kwargs": {"batch_size": 128, "learning_rate": 3e-3}},
+    "batch 128, lr 3e-3, bce": {
+        "ivf_kwargs": {"batch_size": 128, "learning_rate": 3e-3, "loss": "bce"}
+    },
+    "batch 128, lr 3e-3, bce, 4x updates": {
+        "ivf_kwargs": {"batch_size": 128, "learning_rate": 3e-3, "loss": "bce"},
+        "train_freq": 8,
+    },
+    "batch 128, lr 3e-3, 4x updates": {
+        "ivf_kwargs": {"batch_size": 128, "learning_rate": 3e-3},
+        "train_freq": 8,
+    },
     "4x updates": {"train_freq": 8},
     "bce, 4x updates": {"ivf_kwargs": {"loss": "bce"}, "train_freq": 8},
     "no time input, bce, 4x updates": {
@@ -111,6 +124,13 @@ def _scores(v: np.ndarray, y: np.ndarray) -> dict:
     }
 
 
+def on_base(kw: dict, base: str) -> dict:
+    """IVFCallback kwargs with ``ivf_kwargs`` over the former defaults when ``base`` says so."""
+    if base != "former":
+        return kw
+    return {**kw, "ivf_kwargs": {**FORMER_CALLBACK_IVF_DEFAULTS, **kw.get("ivf_kwargs", {})}}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", choices=["point", "four_rooms"], default="point")
@@ -120,11 +140,18 @@ def main() -> None:
     p.add_argument("--extra-updates", type=int, default=2000)
     p.add_argument("--json", default=None, help="also write the results here")
     p.add_argument("--settings", nargs="+", default=list(ALL_SETTINGS), choices=list(ALL_SETTINGS))
+    p.add_argument(
+        "--base",
+        choices=["current", "former"],
+        default="current",
+        help="IVF settings under each setting's ivf_kwargs: the callback's defaults, or the "
+        "former ones (FORMER_CALLBACK_IVF_DEFAULTS: batch 32, lr 1e-3, MSE)",
+    )
     a = p.parse_args()
     SETTINGS = {k: ALL_SETTINGS[k] for k in a.settings}
     torch.set_num_threads(1)
     env, model = _model(a.env, a.horizon, a.seed)
-    cbs = {name: IVFCallback(**kw) for name, kw in SETTINGS.items()}
+    cbs = {name: IVFCallback(**on_base(kw, a.base)) for name, kw in SETTINGS.items()}
     mid = _Midway(env, a.steps // 2)
     t0 = time.perf_counter()
     model.learn(a.steps, callback=[*cbs.values(), mid])

@@ -25,11 +25,12 @@ from gymnasium import spaces
 
 import gym_options  # noqa: F401 - registers InitSet-*
 from gym_options.domains.four_rooms import SIZE
-from sb3_initsets.callbacks import CALLBACK_IVF_DEFAULTS
+from sb3_initsets.callbacks import CALLBACK_IVF_DEFAULTS, FORMER_CALLBACK_IVF_DEFAULTS
+from sb3_initsets.common.nstep import NStepWindows
 from sb3_initsets.learners.ivf import IVF
 
 #: setting -> (IVF kwargs over the callback's defaults, train_freq, gradient_steps, cut-offs
-#: fail, the state includes the fraction of the horizon left)
+#: fail, the state includes the fraction of the horizon left[, n-step target])
 ALL_SETTINGS = {
     "default": ({}, 32, 4, True, False),
     "bce": ({"loss": "bce"}, 32, 4, True, False),
@@ -37,6 +38,48 @@ ALL_SETTINGS = {
     "bce, 4x updates": ({"loss": "bce"}, 8, 4, True, False),
     "cut-offs bootstrap": ({}, 32, 4, False, False),
     "time left in the state": ({}, 32, 4, True, True),
+    "time left, 5-step": ({}, 32, 4, True, True, 5),
+    "time left, 10-step": ({}, 32, 4, True, True, 10),
+    "time left, 25-step": ({}, 32, 4, True, True, 25),
+    "time left, batch 128": ({"batch_size": 128}, 32, 4, True, True),
+    "time left, lr 3e-3": ({"learning_rate": 3e-3}, 32, 4, True, True),
+    "time left, 128x128": ({"net_arch": (128, 128)}, 32, 4, True, True),
+    "time left, batch 64, lr 3e-3": ({"batch_size": 64, "learning_rate": 3e-3}, 32, 4, True, True),
+    "time left, batch 128, lr 3e-3, tau 0.1": (
+        {"batch_size": 128, "learning_rate": 3e-3, "tau": 0.1},
+        32,
+        4,
+        True,
+        True,
+    ),
+    "time left, batch 128, lr 3e-3": (
+        {"batch_size": 128, "learning_rate": 3e-3},
+        32,
+        4,
+        True,
+        True,
+    ),
+    "time left, batch 128, lr 3e-3, bce": (
+        {"batch_size": 128, "learning_rate": 3e-3, "loss": "bce"},
+        32,
+        4,
+        True,
+        True,
+    ),
+    "time left, batch 256, lr 3e-3": (
+        {"batch_size": 256, "learning_rate": 3e-3},
+        32,
+        4,
+        True,
+        True,
+    ),
+    "time left, batch 128, 2x fewer updates, lr 3e-3": (
+        {"batch_size": 128, "learning_rate": 3e-3},
+        64,
+        4,
+        True,
+        True,
+    ),
 }
 TIME_KEY = "time_left"
 
@@ -76,9 +119,17 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--evals", type=int, default=4, help="budgets at which the MAE is printed")
     p.add_argument("--json", default=None)
+    p.add_argument(
+        "--base",
+        choices=["current", "former"],
+        default="current",
+        help="IVF settings under each setting's overrides: the callback's defaults, or the "
+        "former ones (FORMER_CALLBACK_IVF_DEFAULTS: batch 32, lr 1e-3, MSE)",
+    )
     p.add_argument("--settings", nargs="+", default=list(ALL_SETTINGS), choices=list(ALL_SETTINGS))
     a = p.parse_args()
     SETTINGS = {k: ALL_SETTINGS[k] for k in a.settings}
+    base = FORMER_CALLBACK_IVF_DEFAULTS if a.base == "former" else CALLBACK_IVF_DEFAULTS
     torch.set_num_threads(1)
     rng = np.random.default_rng(a.seed)
     env = gym.make("InitSet-FourRooms-Symbolic-v0", horizon=a.horizon, sampler="uniform")
@@ -92,12 +143,13 @@ def main() -> None:
             timed if time_aware else spaces.Dict(plain),
             goal_space,
             env.action_space,
-            **{**CALLBACK_IVF_DEFAULTS, **kw},
+            **{**base, **kw},
             policy=pi,
             seed=a.seed,
         )
-        for name, (kw, _, _, _, time_aware) in SETTINGS.items()
+        for name, (kw, _, _, _, time_aware, *_) in SETTINGS.items()
     }
+    windows = {name: NStepWindows(st[5] if len(st) > 5 else 1, 1) for name, st in SETTINGS.items()}
     # the truth: greedy shortest path succeeds from s0 iff its distance to the goal is <= H
     s0 = [(*s.state.agent_pos, s.state.agent_dir) for s in d.start_states]
     truth = np.array([[dist[x, y, r] <= a.horizon for x, y, r in s0] for dist in pi.dist], float)
@@ -138,13 +190,17 @@ def main() -> None:
         c = np.array([info["is_success"]], np.float32)
         left = np.array([[(a.horizon - k) / a.horizon]], np.float32)
         left_next = np.array([[(a.horizon - k - 1) / a.horizon]], np.float32)
-        for name, (_, freq, steps, cutoff_fails, time_aware) in SETTINGS.items():
+        for name, (_, freq, steps, cutoff_fails, time_aware, *_) in SETTINGS.items():
             done = np.array([term or (trunc and cutoff_fails)])
             s_, n_ = state, nstate
             if time_aware:
                 s_, n_ = {**state, TIME_KEY: left}, {**nstate, TIME_KEY: left_next}
             ivf = ivfs[name]
-            ivf.add(s_, obs["desired_goal"][None], np.array([act]), n_, c, done)
+            rows = windows[name].push(
+                s_, obs["desired_goal"][None], np.array([act]), n_, c, done, [term or trunc]
+            )
+            if rows is not None:
+                ivf.add(*rows)
             if t % freq == 0 and ivf.size >= ivf.batch_size:
                 ivf.update(steps)
         obs, k = nxt, k + 1

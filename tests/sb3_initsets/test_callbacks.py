@@ -53,7 +53,9 @@ def test_ivf_callback_trains_and_logs(algo, env_id, kw, tmp_path):
     model = _model(algo, _env(env_id), tmp_path, **kw)
     cb = IVFCallback(ivf_kwargs={"net_arch": (32, 32)})
     model.learn(300, callback=cb)
-    assert cb.ivf.size == 300 and cb.ivf.n_updates == 4 * (300 // 32)  # 4 updates every 32 steps
+    # 4 updates every 32 steps, from the first multiple of 32 where the replay holds a batch
+    assert cb.ivf.batch_size == 128
+    assert cb.ivf.size == 300 and cb.ivf.n_updates == 4 * len(range(128, 301, 32))
     keys = _logged_keys(tmp_path)
     assert {
         "initiation/ivf_loss",
@@ -127,7 +129,7 @@ def test_classifier_callback_logs_fits_when_both_classes_exist(tmp_path):
 def test_image_env(tmp_path):
     env = gym.make("InitSet-FourRooms-v0")
     model = DQN("MultiInputPolicy", env, seed=0, buffer_size=500, learning_starts=40, train_freq=8)
-    cb = IVFCallback(ivf_kwargs={"buffer_size": 500}, train_freq=8)
+    cb = IVFCallback(ivf_kwargs={"buffer_size": 500, "batch_size": 32}, train_freq=8)
     model.learn(100, callback=cb)
     assert cb.ivf.observation_space["observation"].shape == (1, 84, 84)  # VecTransposeImage
     assert "observation" in cb.ivf.online[0].encoder.cnns and cb.ivf.n_updates > 0
@@ -255,12 +257,19 @@ def test_classifier_predict_proba_takes_option_names(tmp_path):
 def test_ivf_callback_defaults_and_overrides(tmp_path):
     from sb3_initsets.callbacks import CALLBACK_IVF_DEFAULTS
 
-    assert CALLBACK_IVF_DEFAULTS == {"gamma": 1.0, "learning_rate": 1e-3, "tau": 0.05}
+    assert CALLBACK_IVF_DEFAULTS == {
+        "gamma": 1.0,
+        "learning_rate": 3e-3,
+        "tau": 0.05,
+        "batch_size": 128,
+        "loss": "bce",
+    }
     model = _model(DQN, gym.make("InitSet-FourRooms-Symbolic-v0"), tmp_path)
     default, custom = IVFCallback(), IVFCallback(ivf_kwargs={"gamma": 0.9, "batch_size": 16})
     model.learn(40, callback=[default, custom])
-    assert (default.ivf.gamma, default.ivf.tau, default.ivf.batch_size) == (1.0, 0.05, 32)
-    assert default.ivf.optimizer.param_groups[0]["lr"] == 1e-3
+    assert (default.ivf.gamma, default.ivf.tau, default.ivf.batch_size) == (1.0, 0.05, 128)
+    assert default.ivf.loss == "bce"
+    assert default.ivf.optimizer.param_groups[0]["lr"] == 3e-3
     assert (custom.ivf.gamma, custom.ivf.tau, custom.ivf.batch_size) == (0.9, 0.05, 16)
 
 

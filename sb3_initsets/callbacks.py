@@ -39,6 +39,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.vec_env import VecEnv
 
 from gym_options.errors import suggest
@@ -109,6 +110,20 @@ def n_options_of(env: VecEnv | None, owner: str) -> int:
             "stack); train on an option-execution view, e.g. gym.make('InitSet-FourRooms-Symbolic-v0')"
         ) from e
     return int(n)
+
+
+def half_the_models_rate(model: Any, gradient_steps: int) -> int:
+    """Env steps between batches of ``gradient_steps`` IVF updates so that the IVF takes one
+    update for every two of ``model``'s gradient steps (32 for a model without a per-step
+    schedule: SB3 trains per episode, or not an off-policy algorithm)."""
+    tf = getattr(model, "train_freq", None)
+    if not isinstance(tf, TrainFreq) or tf.unit != TrainFrequencyUnit.STEP:
+        return 32
+    gs = getattr(model, "gradient_steps", 1)
+    per_call = (tf.frequency if gs < 0 else gs) / tf.frequency  # model updates per env step
+    if per_call <= 0:
+        return 32
+    return max(1, round(2 * gradient_steps / per_call))
 
 
 def _ivf_action_space(action_space: spaces.Space) -> spaces.Space:
@@ -187,9 +202,13 @@ class IVFCallback(_OptionCallback):
         learning rate 3e-3, tau 0.05, batch 128, cross-entropy loss) and Table 4's defaults for
         the rest.
     :param train_freq: run IVF updates every ``train_freq`` env steps (callback calls).
-    :param gradient_steps: minibatch updates each time. The default, 4 every 32 steps, is 1/8
-        update per transition, sampled and converted in one batch; ``train_freq=16`` gives
-        SB3 DQN's own ratio of 1/4 (see docs/benchmarks.md for the cost of each).
+        Default: one IVF update for every two of the model's gradient steps, i.e. ``8 *
+        model.train_freq / model.gradient_steps`` (4 updates every 32 steps for SB3 DQN's
+        defaults, every 8 for TD3, SAC or ``DQN(train_freq=1)``), so the IVF keeps up with a
+        model that updates often at a fixed share of its cost; 32 when the model trains per
+        episode or has no such schedule.
+    :param gradient_steps: minibatch updates each time, sampled and converted in one batch
+        (see docs/benchmarks.md for the cost of each schedule).
     :param horizon_is_failure: a rollout cut off by the option's horizon ends as a failure
         (done, target 0), so V(s, g) is the probability of success within the horizon, what
         rolling the policy out from s measures; False bootstraps through cut-offs (the value
@@ -224,7 +243,7 @@ class IVFCallback(_OptionCallback):
         ivf: IVF | None = None,
         *,
         ivf_kwargs: dict[str, Any] | None = None,
-        train_freq: int = 32,
+        train_freq: int | None = None,
         gradient_steps: int = 4,
         learning_starts: int | None = None,
         n_step: int = 1,
@@ -241,11 +260,15 @@ class IVFCallback(_OptionCallback):
         if bootstrap not in ("policy", "ivf"):
             raise ValueError(f"bootstrap must be 'policy' or 'ivf', got {bootstrap!r}")
         for name, v in (("train_freq", train_freq), ("gradient_steps", gradient_steps)):
+            if v is None and name == "train_freq":
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"{name} must be a positive int, got {v!r}")
         self.ivf = ivf
         self.ivf_kwargs = dict(ivf_kwargs or {})
-        self.train_freq, self.gradient_steps = int(train_freq), int(gradient_steps)
+        self._train_freq_arg = None if train_freq is None else int(train_freq)
+        self.train_freq = self._train_freq_arg or 32  # set from the model in _init_callback
+        self.gradient_steps = int(gradient_steps)
         self.learning_starts = learning_starts
         if isinstance(n_step, bool) or not isinstance(n_step, (int, np.integer)) or n_step < 1:
             raise ValueError(f"n_step must be a positive int, got {n_step!r}")
@@ -295,6 +318,8 @@ class IVFCallback(_OptionCallback):
             self.ivf.policy = self.greedy_policy
         if self.learning_starts is None:
             self.learning_starts = self.ivf.batch_size
+        if self._train_freq_arg is None:
+            self.train_freq = half_the_models_rate(self.model, self.gradient_steps)
         if self.n_step > 1 and self.ivf.gamma != 1.0:
             raise ValueError(
                 f"IVFCallback(n_step={self.n_step}) needs the IVF's gamma 1 (the default), got "

@@ -27,12 +27,16 @@ SETTINGS = {
     "Table 4, cut-offs bootstrap": dict(ivf_kwargs=TABLE4, horizon_is_failure=False),
     "gamma 1, cut-offs fail": dict(ivf_kwargs={**TABLE4, "gamma": 1.0}),
     "+ lr 1e-3": dict(ivf_kwargs={**TABLE4, "gamma": 1.0, "learning_rate": 1e-3}),
-    "+ tau 0.05 (the former default)": dict(ivf_kwargs=FORMER_CALLBACK_IVF_DEFAULTS),
+    "+ tau 0.05 (the former default)": dict(ivf_kwargs=FORMER_CALLBACK_IVF_DEFAULTS, train_freq=32),
     "the default (+ batch 128, lr 3e-3, bce)": dict(),
     "default, lr 3e-4, tau 0.02": dict(ivf_kwargs={"learning_rate": 3e-4, "tau": 0.02}),
     "default, bce loss": dict(ivf_kwargs={"loss": "bce"}),
     "default, batch 128, lr 3e-3": dict(ivf_kwargs={"batch_size": 128, "learning_rate": 3e-3}),
     "default, batch 256, lr 3e-3": dict(ivf_kwargs={"batch_size": 256, "learning_rate": 3e-3}),
+    "default, prioritized": dict(ivf_kwargs={"prioritized": True}),
+    "default, 4x updates": dict(train_freq=8),
+    "default, prioritized, 4x updates": dict(ivf_kwargs={"prioritized": True}, train_freq=8),
+    "default, tau 0.2": dict(ivf_kwargs={"tau": 0.2}),
     "default, 5-step": dict(n_step=5),
     "default, 10-step": dict(n_step=10),
     "default, 25-step": dict(n_step=25),
@@ -48,10 +52,11 @@ EXAMPLE_DQN = dict(
 
 
 def on_base(kw: dict, base: str) -> dict:
-    """IVFCallback kwargs with ``ivf_kwargs`` over the former defaults when ``base`` says so."""
+    """IVFCallback kwargs over the former defaults (and schedule) when ``base`` says so."""
     if base != "former":
         return kw
-    return {**kw, "ivf_kwargs": {**FORMER_CALLBACK_IVF_DEFAULTS, **kw.get("ivf_kwargs", {})}}
+    ivf_kwargs = {**FORMER_CALLBACK_IVF_DEFAULTS, **kw.get("ivf_kwargs", {})}
+    return {"train_freq": 32, **kw, "ivf_kwargs": ivf_kwargs}  # the former schedule too
 
 
 def main() -> None:
@@ -88,6 +93,7 @@ def main() -> None:
     model.learn(a.steps, callback=list(cbs.values()))
     success = start_state_success(model, env)
     print(f"{a.steps} steps in {time.perf_counter() - t:.0f} s; MC success {success.mean():.3f}")
+    print(f"(option, start state) pairs: {success.size}, successful: {int((success > 0.5).sum())}")
     print(f"{'IVFCallback setting':32s}{'mean V':>8s}{'MAE':>8s}{'MAE succ':>9s}{'MAE fail':>9s}")
     ok = success > 0.5
     for name, cb in cbs.items():

@@ -34,7 +34,10 @@ ALL_SETTINGS = {
     "default": {},
     "no time input": {"time_aware": False},
     "bce": {"ivf_kwargs": {"loss": "bce"}},
-    "former default (batch 32, lr 1e-3, MSE)": {"ivf_kwargs": FORMER_CALLBACK_IVF_DEFAULTS},
+    "former default (batch 32, lr 1e-3, MSE)": {
+        "ivf_kwargs": FORMER_CALLBACK_IVF_DEFAULTS,
+        "train_freq": 32,
+    },
     "batch 128, lr 3e-3": {"ivf_kwargs": {"batch_size": 128, "learning_rate": 3e-3}},
     "batch 128, lr 3e-3, bce": {
         "ivf_kwargs": {"batch_size": 128, "learning_rate": 3e-3, "loss": "bce"}
@@ -125,10 +128,11 @@ def _scores(v: np.ndarray, y: np.ndarray) -> dict:
 
 
 def on_base(kw: dict, base: str) -> dict:
-    """IVFCallback kwargs with ``ivf_kwargs`` over the former defaults when ``base`` says so."""
+    """IVFCallback kwargs over the former defaults (and schedule) when ``base`` says so."""
     if base != "former":
         return kw
-    return {**kw, "ivf_kwargs": {**FORMER_CALLBACK_IVF_DEFAULTS, **kw.get("ivf_kwargs", {})}}
+    ivf_kwargs = {**FORMER_CALLBACK_IVF_DEFAULTS, **kw.get("ivf_kwargs", {})}
+    return {"train_freq": 32, **kw, "ivf_kwargs": ivf_kwargs}  # the former schedule too
 
 
 def main() -> None:

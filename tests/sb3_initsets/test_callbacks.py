@@ -53,9 +53,11 @@ def test_ivf_callback_trains_and_logs(algo, env_id, kw, tmp_path):
     model = _model(algo, _env(env_id), tmp_path, **kw)
     cb = IVFCallback(ivf_kwargs={"net_arch": (32, 32)})
     model.learn(300, callback=cb)
-    # 4 updates every 32 steps, from the first multiple of 32 where the replay holds a batch
-    assert cb.ivf.batch_size == 128
-    assert cb.ivf.size == 300 and cb.ivf.n_updates == 4 * len(range(128, 301, 32))
+    # one IVF update per two of the model's: 4 every 32 steps for DQN's 1 per 4, every 8 for
+    # TD3's and SAC's 1 per step; from the first such step where the replay holds a batch
+    every = 8 if algo in (TD3, SAC) else 32
+    assert cb.ivf.batch_size == 128 and cb.train_freq == every
+    assert cb.ivf.size == 300 and cb.ivf.n_updates == 4 * len(range(128, 301, every))
     keys = _logged_keys(tmp_path)
     assert {
         "initiation/ivf_loss",
@@ -298,3 +300,19 @@ def test_time_aware_ivf_sees_the_horizon_left(tmp_path):
     np.testing.assert_array_equal(ivf.value(state, goal), ivf.value(full, goal))  # s0 reading
     with pytest.raises(KeyError, match=re.escape("pass time_aware=False")):
         aware._time_left([{"is_success": False, "option": 0}])
+
+
+def test_ivf_updates_at_half_the_models_rate(tmp_path):
+    from sb3_initsets.callbacks import half_the_models_rate
+
+    env = gym.make("InitSet-FourRooms-Symbolic-v0")
+    rate = lambda **kw: half_the_models_rate(DQN("MultiInputPolicy", env, **kw), 4)  # noqa: E731
+    assert rate() == 32  # SB3 DQN: 1 update per 4 steps -> 4 IVF updates per 32
+    assert rate(train_freq=1) == 8 and rate(train_freq=2, gradient_steps=4) == 4
+    assert rate(train_freq=8, gradient_steps=-1) == 8  # -1: as many updates as steps
+    assert rate(train_freq=(1, "episode")) == 32  # no per-step schedule
+    assert half_the_models_rate(DQN("MultiInputPolicy", env, train_freq=1), 1) == 2
+    model = DQN("MultiInputPolicy", env, train_freq=1, learning_starts=1000)
+    auto, fixed = IVFCallback(), IVFCallback(train_freq=32)
+    model.learn(10, callback=[auto, fixed])
+    assert (auto.train_freq, fixed.train_freq) == (8, 32)

@@ -104,3 +104,14 @@ def start_state_values(
 def value_error(values: np.ndarray, success: np.ndarray) -> float:
     """Mean absolute error between IVF values and Monte Carlo success rates."""
     return float(np.mean(np.abs(np.asarray(values) - np.asarray(success))))
+
+
+def success_auc(values: np.ndarray, success: np.ndarray) -> float | None:
+    """Area under the ROC curve of IVF values as a predictor of success (success > 0.5): the
+    probability that a successful pair gets a higher value than a failed one (ties count half).
+    None when every pair has the same outcome."""
+    v, y = np.asarray(values, float).ravel(), np.asarray(success, float).ravel()
+    pos, neg = v[y > 0.5], v[y <= 0.5]
+    if len(pos) == 0 or len(neg) == 0:
+        return None
+    return float((pos[:, None] > neg[None]).mean() + 0.5 * (pos[:, None] == neg[None]).mean())

@@ -28,7 +28,12 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_initsets.callbacks import FORMER_CALLBACK_IVF_DEFAULTS, IVFCallback
-from sb3_initsets.evaluation import start_state_success, start_state_values, value_error
+from sb3_initsets.evaluation import (
+    start_state_success,
+    start_state_values,
+    success_auc,
+    value_error,
+)
 
 ALL_SETTINGS = {
     "default": {},
@@ -109,20 +114,13 @@ class _Midway(BaseCallback):
         return True
 
 
-def _auc(v: np.ndarray, y: np.ndarray) -> float | None:
-    pos, neg = v[y > 0.5], v[y <= 0.5]
-    if len(pos) == 0 or len(neg) == 0:
-        return None
-    return float((pos[:, None] > neg[None]).mean() + 0.5 * (pos[:, None] == neg[None]).mean())
-
-
 def _scores(v: np.ndarray, y: np.ndarray) -> dict:
     err = np.abs(v - y)
     return {
         "mae": round(value_error(v, y), 3),
         "mae_success": round(float(err[y > 0.5].mean()), 3) if (y > 0.5).any() else None,
         "mae_failure": round(float(err[y <= 0.5].mean()), 3) if (y <= 0.5).any() else None,
-        "auc": None if (a := _auc(v.ravel(), y.ravel())) is None else round(a, 3),
+        "auc": None if (a := success_auc(v, y)) is None else round(a, 3),
         "mean_v": round(float(v.mean()), 3),
     }
 

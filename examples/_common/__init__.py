@@ -15,7 +15,7 @@ from typing import Any, TypeVar
 import numpy as np
 import torch
 
-from sb3_initsets.evaluation import value_error
+from sb3_initsets.evaluation import success_auc, value_error
 
 C = TypeVar("C")
 
@@ -67,6 +67,9 @@ def print_ivf_table(
         for label, mask in (("successful", success > 0.5), ("failed", success <= 0.5)):
             if mask.any():
                 print(f"  on the {mask.sum()} {label} pairs: {err[mask].mean():.3f}")
+        auc = success_auc(values, success)
+        if auc is not None:
+            print(f"AUC of V as a predictor of success: {auc:.3f}")
     return mae
 
 

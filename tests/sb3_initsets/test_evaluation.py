@@ -56,3 +56,13 @@ def test_values_shape_and_error() -> None:
         ValueError, match=re.escape("start_states must index S0 (0..259), got [300]")
     ):
         start_state_values(ivf, env, start_states=[300])
+
+
+def test_success_auc_against_a_pairwise_count() -> None:
+    from sb3_initsets.evaluation import success_auc
+
+    # successes 0.9, 0.4 x failures 0.1, 0.4, 0.6, 0.05: 0.9 beats all 4, 0.4 beats 2, ties 1
+    v, y = np.array([[0.9, 0.1, 0.4], [0.4, 0.6, 0.05]]), np.array([[1, 0, 0], [1, 0, 0]])
+    assert success_auc(v, y) == pytest.approx((4 + 2 + 0.5) / 8)
+    assert success_auc(1 - v, y) == pytest.approx(1 - (4 + 2 + 0.5) / 8)
+    assert success_auc(v, np.zeros_like(v)) is None

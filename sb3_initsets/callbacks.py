@@ -294,12 +294,14 @@ class IVFCallback(_OptionCallback):
             time_left = spaces.Box(0.0, 1.0, (1,), np.float32)
             ivf_space = spaces.Dict({**self.state_space.spaces, TIME_LEFT_KEY: time_left})
         if self.ivf is None:
+            # the model's seed seeds the IVF too (its replay sampling), unless ivf_kwargs does
+            seed = {} if self.model.seed is None else {"seed": self.model.seed}
             self.ivf = IVF(
                 ivf_space,
                 self.goal_space,
                 action_space,
                 device=self.model.device,
-                **{**CALLBACK_IVF_DEFAULTS, **self.ivf_kwargs},
+                **{**CALLBACK_IVF_DEFAULTS, **seed, **self.ivf_kwargs},
             )
         for name, mine, theirs in (
             ("observation_space", self.ivf.observation_space, ivf_space),

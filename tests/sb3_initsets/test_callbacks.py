@@ -8,6 +8,7 @@ import re
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
 from gymnasium import spaces
 from sb3_contrib import QRDQN
 from stable_baselines3 import DQN, SAC, TD3
@@ -316,3 +317,17 @@ def test_ivf_updates_at_half_the_models_rate(tmp_path):
     auto, fixed = IVFCallback(), IVFCallback(train_freq=32)
     model.learn(10, callback=[auto, fixed])
     assert (auto.train_freq, fixed.train_freq) == (8, 32)
+
+
+def test_a_seeded_model_gives_the_same_ivf(tmp_path):
+    def run(seed):
+        env = gym.make("InitSet-FourRooms-Symbolic-v0", horizon=8)
+        model = DQN("MultiInputPolicy", env, learning_starts=50, seed=seed)
+        cb = IVFCallback(ivf_kwargs={"batch_size": 32})
+        model.learn(400, callback=cb)
+        return [p.detach().clone() for p in cb.ivf.online[0].parameters()], cb.ivf.n_updates
+
+    (a, n), (b, _), (c, _) = run(0), run(0), run(1)
+    assert n > 20  # the replay was sampled many times
+    assert all(th.equal(x, y) for x, y in zip(a, b))
+    assert not all(th.equal(x, y) for x, y in zip(a, c))

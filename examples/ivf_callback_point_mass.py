@@ -11,25 +11,23 @@ error per option.
     python examples/ivf_callback_point_mass.py            # 5,000 steps
     python examples/ivf_callback_point_mass.py --steps 300
 
-The block below was measured with the *previous* default IVFCallback (no time input) and
-before the two per-outcome lines were added; the current defaults have not been measured at
-this budget yet.
-
-Expected output (seed 0, 2 shared CPU cores, heavily loaded, 4,981 s wall):
+Expected output (seed 0; 35 s on 2 shared CPU cores, other jobs running):
 
     option      MC success   mean V     MAE
-    corner_0         0.400    0.302   0.388
-    corner_1         0.520    0.273   0.431
-    corner_2         0.160    0.294   0.353
-    corner_3         0.040    0.322   0.320
-    MAE over 100 (option, start state) pairs: 0.373
-    5000 steps, 624 IVF updates, 4981 s
+    corner_0         0.400    0.341   0.125
+    corner_1         0.520    0.447   0.244
+    corner_2         0.160    0.337   0.421
+    corner_3         0.040    0.329   0.300
+    MAE over 100 (option, start state) pairs: 0.272
+      on the 28 successful pairs: 0.337
+      on the 72 failed pairs: 0.247
+    AUC of V as a predictor of success: 0.826
+    5000 steps, 2440 IVF updates, 35 s
 
-At this budget the IVF (624 updates) has left its initial 0.5 but does not yet tell the
-reachable start states from the others: the issue's target (MAE < 0.1) is not met here. At
-3,000 steps with the current defaults `scripts/ivf_diagnose.py` measured 0.368 (0.396 without
-the time input), 0.212 with ``IVFCallback(train_freq=8, ivf_kwargs={"loss": "bce"})``
-(docs/learners.md).
+With the current ``IVFCallback()`` defaults the IVF ranks the start states usefully (AUC
+0.83: a successful pair gets a higher V than a failed one 83% of the time), but its values are
+not calibrated: their per-option means sit between 0.33 and 0.45 while success is 0 or 1 per
+pair, so the MAE (0.27) is far from the issue's target of 0.1 at this budget.
 """
 
 from __future__ import annotations

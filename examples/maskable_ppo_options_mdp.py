@@ -17,11 +17,18 @@ decisions, for the untrained (random masked) policy and after training.
     python examples/maskable_ppo_options_mdp.py           # 6,000 option decisions
     python examples/maskable_ppo_options_mdp.py --steps 256
 
-Expected output: not measured yet: the run at this budget did not finish on the shared 2-core
-machine before this version was committed (other jobs held the CPU). It prints, for the random
-masked policy and for MaskablePPO, the fraction of episodes that reach the task and the mean
-option decisions; a 256-decision smoke run gave 1.00 / 2.80 (random) and 1.00 / 1.40
-(MaskablePPO), 87 s under heavy load.
+Expected output (seed 0; 29 s on 2 shared CPU cores, other jobs running):
+
+    policy over options       reaches task  decisions
+    random (masked)                   0.97       2.92
+    MaskablePPO                       1.00       1.29
+    6000 option decisions of training, 29 s
+
+The masks do most of the work: even the random masked policy reaches the task in 97 of 100
+episodes within 10 decisions, so what training shows is the number of decisions (2.92 to 1.29
+on average over the episodes that reach the task), not the success rate. Episodes start from
+a uniform draw over the start states, many of them one option away from the task room's
+centre, hence a mean below the two options the top-left room needs.
 """
 
 from __future__ import annotations

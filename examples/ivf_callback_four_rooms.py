@@ -9,16 +9,25 @@ the measured success rate, the IVF's mean value and the mean absolute error betw
     python examples/ivf_callback_four_rooms.py            # 20,000 steps
     python examples/ivf_callback_four_rooms.py --steps 600 --threads 2
 
-Expected output: not measured with this script at its default budget yet (the shared machine
-was saturated; the run below took 4,402 s). It prints one line per option (MC success, mean V,
-MAE), the MAE over the 1,040 pairs, the MAE on the successful and on the failed pairs, and the
-steps, IVF updates and seconds. The same DQN configuration and seed with the *previous*
-default IVFCallback (no time input; H = 25, 20,000 steps) gave Monte Carlo success 0.019,
-0.019, 0.023 and 0.100 for the four options and an IVF MAE of 0.053 over the 1,040 pairs, but
-0.985 on the pairs where the policy succeeds: the IVF stayed near 0. Part of that is the
-missing time input (docs/learners.md, "Why V did not track Monte Carlo success"), part is
-that the policy succeeds from so few start states in this budget; the issue's target is met
-only trivially here.
+Expected output (seed 0; 193 s on 2 shared CPU cores, other jobs running):
+
+    option          MC success   mean V     MAE
+    top_left             0.265    0.186   0.124
+    top_right            0.296    0.132   0.218
+    bottom_left          0.281    0.229   0.183
+    bottom_right         0.281    0.307   0.162
+    MAE over 1040 (option, start state) pairs: 0.172
+      on the 292 successful pairs: 0.426
+      on the 748 failed pairs: 0.073
+    AUC of V as a predictor of success: 0.919
+    20000 steps, 9940 IVF updates, 193 s
+
+With the current ``IVFCallback()`` defaults the IVF ranks the start states well (AUC 0.92: a
+pair the policy succeeds from gets a higher V than a failed one 92% of the time) and is close
+to 0 where the policy fails (MAE 0.073 on those pairs), but it underestimates where the policy
+succeeds (MAE 0.426 there): the issue's target of an MAE below 0.1 is not met at this budget
+(0.172 over all pairs). The Monte Carlo success rates are those of the greedy policy DQN
+reaches in 20,000 steps with ``train_freq=1``.
 """
 
 from __future__ import annotations

@@ -14,10 +14,23 @@ core); the default budget shows the pipeline, not a solved game.
     python examples/dqn_montezuma.py                      # 3,000 steps, H = 100
     python examples/dqn_montezuma.py --steps 200000 --horizon 200
 
-Expected output: not measured yet: the run at this budget did not finish on the shared 2-core
-machine before this version was committed (other jobs held the CPU). It prints, per option, the
-Monte Carlo success rate over the evaluated start states, the IVF's mean value and their mean
-absolute error, then the MAE, the IVF update count and the wall time.
+Expected output (seed 0; 318 s on 2 shared CPU cores, other jobs running):
+
+    A.L.E: Arcade Learning Environment (version 0.12.1+8a8fafb)
+    [Powered by Stella]
+    option          MC success   mean V     MAE
+    left_door            0.083    0.472   0.476
+    right_door           0.000    0.467   0.467
+    bottom_right         0.083    0.466   0.472
+    bottom_left          0.000    0.472   0.472
+    get_key              0.000    0.441   0.441
+    MAE over 60 (option, start state) pairs: 0.466
+    3000 steps, 360 IVF updates, 318 s
+
+At this budget neither part has learned anything useful: the policy succeeds from 2 of the 60
+(option, start state) pairs (one of 12 for left_door and for bottom_right), and the IVF, after
+360 updates, still reads 0.44-0.47 everywhere, close to its initial 0.5, so its MAE (0.466) is
+that of a constant. It shows that the pipeline runs on images, not initiation sets learned.
 """
 
 from __future__ import annotations

@@ -14,10 +14,17 @@ policy it gets, not a solved door.
     python examples/td3_door.py                           # 2,000 steps, H = 100
     python examples/td3_door.py --steps 100000 --horizon 250
 
-Expected output: not measured yet: the run at this budget did not finish on the shared 2-core
-machine before this version was committed (other jobs held the CPU). It prints, for the open
-option, the Monte Carlo success rate over the evaluated start states, the IVF's mean value and
-their mean absolute error, then the IVF update count and the wall time.
+Expected output (seed 0; 133 s on 2 shared CPU cores, other jobs running):
+
+    option    MC success   mean V     MAE
+    open           0.000    0.108   0.108
+    2000 steps, 940 IVF updates, 133 s
+
+(robosuite first writes about 150 warning and info log lines about its controller configs and
+macros, left out here.) At this budget the policy opens the door from none of the 10 evaluated
+start states; the IVF has moved from its initial 0.5 to 0.108 on average, in the right
+direction, but with no success to track the example demonstrates the pipeline, not a learned
+initiation set.
 """
 
 from __future__ import annotations

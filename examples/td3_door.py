@@ -20,7 +20,7 @@ Expected output (seed 0; 133 s on 2 shared CPU cores, other jobs running):
     open           0.000    0.108   0.108
     2000 steps, 940 IVF updates, 133 s
 
-(robosuite first writes about 150 warning and info log lines about its controller configs and
+(robosuite first writes 126 warning and info log lines about its controller configs and
 macros, left out here.) At this budget the policy opens the door from none of the 10 evaluated
 start states; the IVF has moved from its initial 0.5 to 0.108 on average, in the right
 direction, but with no success to track the example demonstrates the pipeline, not a learned

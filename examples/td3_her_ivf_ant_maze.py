@@ -14,10 +14,17 @@ pipeline and what the IVF reports for the policy it gets; the paper trains for m
     python examples/td3_her_ivf_ant_maze.py               # 3,000 steps, H = 200
     python examples/td3_her_ivf_ant_maze.py --steps 1000000 --horizon 1000
 
-Expected output: not measured yet: the run at this budget did not finish on the shared 2-core
-machine before this version was committed (other jobs held the CPU). It prints, for reach_goal,
-the Monte Carlo success rate over the 26 cell centres, the IVF's mean value and their mean
-absolute error, then the IVF update count and the wall time.
+Expected output (seed 0; 109 s on 2 shared CPU cores, other jobs running):
+
+    option        MC success   mean V     MAE
+    reach_goal         0.038    0.192   0.207
+    3000 steps, 1440 IVF updates, 109 s
+
+(Gymnasium-Robotics first writes one warning about the Adroit hand envs' reward versions to
+stderr, left out here.) At this budget the policy reaches the goal from one of the 26 cell
+centres; the IVF has moved from its initial 0.5 to 0.192 on average, towards the policy's
+near-zero success, but there is almost no success for it to track: the example shows the
+pipeline, not a learned initiation set.
 """
 
 from __future__ import annotations

@@ -10,10 +10,19 @@ predicts.
     python examples/weighted_vs_binary_four_rooms.py      # 20,000 steps
     python examples/weighted_vs_binary_four_rooms.py --steps 600
 
-Expected output: not measured yet: the run at this budget did not finish on the shared 2-core
-machine before this version was committed (other jobs held the CPU). It prints the true
-initiation set size, then each classifier's accuracy against the Monte Carlo truth and the size
-it predicts, then the rollout count and wall time.
+Expected output (seed 0; 164 s on 2 shared CPU cores, other jobs running):
+
+    true initiation set size (fraction of S0): 0.040
+    classifier    accuracy  predicted size
+    weighted         0.785           0.221
+    binary           0.781           0.223
+    20000 steps, 820 rollouts, 164 s
+
+This run does not show weighted beating binary. The policy (SB3's default of one DQN gradient
+step per 4 env steps; ``ivf_callback_four_rooms.py`` uses one per step) succeeds from 4% of
+the (option, start state) pairs, both classifiers predict a set about five times that size,
+and both score below the constant classifier that admits nothing (accuracy 0.960 here); their
+0.004 difference in accuracy is no evidence either way.
 """
 
 from __future__ import annotations

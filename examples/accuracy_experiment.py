@@ -2,11 +2,48 @@
 
     python examples/accuracy_experiment.py --episodes 10
 
-Expected output: not measured for this script at its default budget (10 episodes x 3
-methods did not fit the shared machine's time before the accuracy experiment's rewrite for
-issue 11, which changes it); the measured table of the same experiment at 20 episodes and 3
-seeds (``initsets main``) is in docs/results.md. It prints one table per method, then the
-comparison (final initiation accuracy and true/predicted set size per method).
+Expected output at ``--episodes 1`` (the default is 10), seed 0, 478 s on 2 shared CPU cores with other jobs running (the blank lines between the tables are left out):
+
+    binary
+    option          accuracy  true size  predicted
+    top_left           0.552      0.054      0.494
+    top_right          0.533      0.050      0.494
+    bottom_left        0.050      0.039      0.988
+    bottom_right       0.035      0.035      1.000
+    all                0.292      0.044      0.744
+    weighted
+    option          accuracy  true size  predicted
+    top_left           0.552      0.054      0.494
+    top_right          0.533      0.050      0.494
+    bottom_left        0.050      0.039      0.988
+    bottom_right       0.035      0.035      1.000
+    all                0.292      0.044      0.744
+    gvf
+    option          accuracy  true size  predicted
+    top_left           0.050      0.050      1.000
+    top_right          0.058      0.058      1.000
+    bottom_left        0.039      0.039      1.000
+    bottom_right       0.058      0.058      1.000
+    all                0.051      0.051      1.000
+    last episode, over 1 task(s); [95% CI]: stratified bootstrap, 2000 resamples, seed 0
+    method                   runs            IQM accuracy           mean accuracy           IQM true size          mean true size
+    binary                      1    0.292 [0.292, 0.292]    0.292 [0.292, 0.292]    0.044 [0.044, 0.044]    0.044 [0.044, 0.044]
+    weighted                    1    0.292 [0.292, 0.292]    0.292 [0.292, 0.292]    0.044 [0.044, 0.044]    0.044 [0.044, 0.044]
+    gvf                         1    0.051 [0.051, 0.051]    0.051 [0.051, 0.051]    0.051 [0.051, 0.051]    0.051 [0.051, 0.051]
+    probability of improvement, accuracy: P(X > Y)
+      binary > weighted                            0.500 [0.500, 0.500]
+      binary > gvf                                 1.000 [1.000, 1.000]
+      weighted > gvf                               1.000 [1.000, 1.000]
+
+Measured at one episode because one Algorithm-1 episode (every option from every one of the
+260 start states) took 121-156 s per method on the loaded machine, so the default 10 episodes x
+3 methods would take over an hour. One episode shows the output, not the comparison: binary
+and weighted are identical after it, both far below the accuracy of a classifier that admits
+nothing (the true sets hold 4-5% of the start states), and gvf admits everything. The measured
+comparison at 20 episodes and 3 seeds (``initsets main``) is in docs/results.md. The script
+also writes each run and the comparison plots under ``--out`` (default ``runs/example``).
+
+    python examples/accuracy_experiment.py --episodes 1
 """
 
 from __future__ import annotations

@@ -27,7 +27,10 @@ Expected output (seed 0; 35 s on 2 shared CPU cores, other jobs running):
 With the current ``IVFCallback()`` defaults the IVF ranks the start states usefully (AUC
 0.83: a successful pair gets a higher V than a failed one 83% of the time), but its values are
 not calibrated: their per-option means sit between 0.33 and 0.45 while success is 0 or 1 per
-pair, so the MAE (0.27) is far from the issue's target of 0.1 at this budget.
+pair, so the MAE (0.27) is far from the issue's target of 0.1 at this budget. The policy's
+numbers repeat exactly from run to run, the IVF's do not (``IVFCallback`` builds its IVF
+without a seed, so its minibatches differ): a second run of the same command gave MAE 0.293
+(0.347 on the successful pairs, 0.273 on the failed) and AUC 0.801, in 98 s.
 """
 
 from __future__ import annotations

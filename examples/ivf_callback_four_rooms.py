@@ -27,7 +27,10 @@ pair the policy succeeds from gets a higher V than a failed one 92% of the time)
 to 0 where the policy fails (MAE 0.073 on those pairs), but it underestimates where the policy
 succeeds (MAE 0.426 there): the issue's target of an MAE below 0.1 is not met at this budget
 (0.172 over all pairs). The Monte Carlo success rates are those of the greedy policy DQN
-reaches in 20,000 steps with ``train_freq=1``.
+reaches in 20,000 steps with ``train_freq=1``; they repeat exactly from run to run, the IVF's
+numbers do not (``IVFCallback`` builds its IVF without a seed, so its minibatches differ): a
+second run of the same command gave MAE 0.202 (0.553 on the successful pairs, 0.065 on the
+failed) and AUC 0.890, in 286 s.
 """
 
 from __future__ import annotations

@@ -80,6 +80,8 @@ PROTOCOL_VERSION = 3  # 3: RainbowDQN acts with independent noise per lockstep r
 #: the symbolic domain, every 4th start state, 6 sweeps, and SB3 DQN with a 256x256 network as
 #: the option policy, because in this budget RainbowDQN (and DQN 64x64) barely learned (see
 #: docs/results.md, "option policy"). ``quick`` is the README's main job (``make run``).
+#: ``cpu-rainbow`` is ``cpu`` with RainbowDQN minus its noisy nets (epsilon-greedy instead),
+#: which beat DQN over 8 sweeps.
 _CPU = dict(
     env_id="InitSet-FourRooms-Symbolic-v0",
     episodes=6,
@@ -99,6 +101,13 @@ PRESETS: dict[str, dict[str, Any]] = {
     ),
     "cpu": _CPU,
     "quick": {**_CPU, "episodes": 4},
+    # RainbowDQN with every component but the noisy nets, exploring by DQN's epsilon schedule:
+    # the best option policy measured over 8 sweeps (docs/results.md, "Eight sweeps")
+    "cpu-rainbow": {
+        **_CPU,
+        "agent": "rainbow",
+        "policy_kwargs": {"net_arch": [256, 256], "noisy": False},
+    },
 }
 
 

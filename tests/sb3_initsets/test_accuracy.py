@@ -328,3 +328,19 @@ def test_noisy_epsilon_puts_the_schedule_on_top_of_noisy_nets(noisy_epsilon: boo
     run_accuracy(cfg, None, progress=False, learner=probe)
     expect = [0.9, 0.5, 0.1] if noisy_epsilon else [0.0, 0.0, 0.0]
     assert probe.epsilons == pytest.approx(expect)
+
+
+def test_cpu_rainbow_preset_is_rainbow_without_noise_exploring_by_epsilon() -> None:
+    from sb3_initsets.experiments.accuracy import PRESETS
+
+    small = {**PRESETS["cpu-rainbow"]["policy_kwargs"], **TINY["policy_kwargs"]}
+    cfg = AccuracyConfig.from_preset(
+        "cpu-rainbow",
+        method="always",
+        start_state_stride=13,
+        **{**TINY, "episodes": 2, "policy_kwargs": small},
+    )
+    assert cfg.agent == "rainbow" and cfg.policy_kwargs["noisy"] is False
+    probe = EpsilonProbe()
+    run_accuracy(cfg, None, progress=False, learner=probe)
+    assert probe.epsilons == pytest.approx([1.0, 1.0 + (0.05 - 1.0) / 5])  # cpu's schedule

@@ -113,14 +113,9 @@ def _report_checkpoint(res) -> None:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from sb3_initsets.experiments.plots import compare_runs
+    from sb3_initsets.experiments.compare import compare_dirs
 
-    dirs = [d for d in args.runs if (Path(d) / "metrics.json").exists()]
-    if not dirs:
-        raise _UsageError(
-            f"initsets compare: no run directories with metrics.json among {args.runs}"
-        )
-    print(compare_runs(dirs, args.out, reps=args.reps, seed=args.bootstrap_seed))
+    print(compare_dirs(args.runs, args.out, reps=args.reps, seed=args.bootstrap_seed))
     print(f"tables (CSV) and plots in {args.out}")
     return 0
 
@@ -422,7 +417,12 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=fmt,
         help="aggregate runs per method with rliable: IQM, mean, 95%% bootstrap CIs",
     )
-    cmp_.add_argument("runs", nargs="+", help="run directories written by `initsets accuracy`")
+    cmp_.add_argument(
+        "runs",
+        nargs="+",
+        help="run directories of one experiment: `initsets accuracy` (or main), `initsets "
+        "manipulation`, `initsets dsc` (or their sweeps' trials); told apart by their files",
+    )
     cmp_.add_argument("--out", default="runs/compare")
     cmp_.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
     cmp_.add_argument("--bootstrap-seed", type=int, default=0)

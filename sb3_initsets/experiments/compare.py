@@ -4,7 +4,11 @@ Runs are grouped by method (and bonus scale, when set); runs on different envs a
 tasks. The score of a run on a curve (``overall_accuracy`` ...) is its last episode's value; the
 curves keep their episodes. A run is its ``metrics.json`` (the accuracy experiment's) or, for
 any registered experiment, the dict its ``results`` function reads from its files (``initsets
-sweep`` passes those, with that experiment's env and bonus keys). See :mod:`sb3_initsets.experiments.stats` for the estimators.
+sweep`` passes those, with that experiment's env and bonus keys). :func:`compare_dirs` (``initsets
+compare DIR...``) tells each directory's experiment by its files
+(:func:`~sb3_initsets.experiments.registry.detect_experiment`), reads it with that experiment's
+``load`` and compares that experiment's curves. See :mod:`sb3_initsets.experiments.stats` for
+the estimators.
 """
 
 from __future__ import annotations
@@ -20,7 +24,15 @@ import numpy as np
 
 from sb3_initsets.experiments import stats
 
-__all__ = ["load_run", "method_label", "collect_scores", "compare_runs", "DEFAULT_METRICS"]
+__all__ = [
+    "load_run",
+    "load_runs",
+    "method_label",
+    "collect_scores",
+    "compare_runs",
+    "compare_dirs",
+    "DEFAULT_METRICS",
+]
 
 DEFAULT_METRICS = {
     "overall_accuracy": "accuracy over S0 x O",
@@ -165,6 +177,61 @@ def compare_runs(
     if absent:
         table += f"\n(no run has values of {absent}: left out)"
     return table
+
+
+def load_runs(
+    run_dirs: Sequence[str | Path],
+) -> tuple[Any, list[dict[str, Any]], list[str]]:
+    """``(experiment, runs, skipped)``: the registered experiment (an
+    :class:`~sb3_initsets.experiments.registry.ExperimentRunner`) whose run directories
+    ``run_dirs`` are, each run read by it, and the directories that hold no run (e.g. a
+    ``compare`` folder caught by a glob). Runs of several experiments are refused (ValueError
+    naming each experiment's directories), as is a list without any run."""
+    from sb3_initsets.experiments.registry import EXPERIMENTS, detect_experiment
+
+    by_exp: dict[str, list[str]] = defaultdict(list)
+    skipped = []
+    for d in map(str, run_dirs):
+        exp = detect_experiment(d) if Path(d).is_dir() else None
+        if exp is None:
+            skipped.append(d)
+        else:
+            by_exp[exp].append(d)
+    if not by_exp:
+        marks = ", ".join(f"{r.marker} ({n})" for n, r in EXPERIMENTS.items())
+        raise ValueError(f"no run directories among {list(map(str, run_dirs))}: none holds {marks}")
+    if len(by_exp) > 1:
+        parts = "; ".join(f"{exp}: {' '.join(ds)}" for exp, ds in by_exp.items())
+        raise ValueError(
+            f"the runs are of different experiments ({parts}); compare one experiment's runs "
+            "at a time"
+        )
+    ((name, dirs),) = by_exp.items()
+    runner = EXPERIMENTS[name]
+    return runner, [runner.load_run(d) for d in dirs], skipped
+
+
+def compare_dirs(
+    run_dirs: Sequence[str | Path], out_dir: str | Path, *, reps: int = 2000, seed: int = 0
+) -> str:
+    """:func:`compare_runs` of the run directories of any one registered experiment (the
+    accuracy experiment, ``initsets manipulation``, ``initsets dsc`` ...), with that
+    experiment's curves, task and bonus keys; the table names the experiment and any
+    directories skipped for holding no run (see :func:`load_runs`)."""
+    runner, runs, skipped = load_runs(run_dirs)
+    table = compare_runs(
+        runs,
+        out_dir,
+        metrics=runner.metrics,
+        reps=reps,
+        seed=seed,
+        task_key=runner.env_key,
+        bonus_key=runner.bonus_key,
+    )
+    head = f"{runner.name} experiment: {len(runs)} run(s)"
+    if skipped:
+        head += f" (skipped, no run in them: {' '.join(skipped)})"
+    return f"{head}\n{table}"
 
 
 def _csv(path: Path, header: list[str], rows: list[list]) -> None:

@@ -21,6 +21,10 @@ an experiment up imports nothing heavy until it is used. Adding an experiment is
   first is the headline).
 - ``bonus_key`` (the dotted config path that ``--bonus`` sets, None: no bonus scale) and
   ``bonus_methods`` (the methods it applies to; None: all).
+- ``marker`` (a file that only this experiment's run directories hold) and ``load``
+  (``load(out_dir) -> dict``: the run's ``config`` and curves read from its own files, complete
+  or not): how ``initsets compare DIR...`` tells a run directory's experiment
+  (:func:`detect_experiment`) and reads it without a sweep's trial settings.
 """
 
 from __future__ import annotations
@@ -35,7 +39,13 @@ from typing import Any
 
 from gym_options.errors import suggest
 
-__all__ = ["ExperimentRunner", "EXPERIMENTS", "get_experiment", "register_experiment"]
+__all__ = [
+    "ExperimentRunner",
+    "EXPERIMENTS",
+    "get_experiment",
+    "register_experiment",
+    "detect_experiment",
+]
 
 
 def _load(path: str) -> Any:
@@ -74,6 +84,11 @@ class ExperimentRunner:
     """``"package.module:function"`` (see the module docstring); None: ``metrics.json``."""
     tensorboard: bool = True
     """Whether the run function writes TensorBoard scalars (``--tensorboard``)."""
+    marker: str = "metrics.json"
+    """A file only this experiment's run directories hold (:func:`detect_experiment`)."""
+    load: str = "sb3_initsets.experiments.compare:load_run"
+    """``"package.module:function"``: ``function(out_dir) -> dict``, the run's ``config`` and
+    curves from its own files (for ``initsets compare DIR...``)."""
 
     def config_class(self) -> type:
         return _load(self.config)
@@ -104,6 +119,10 @@ class ExperimentRunner:
         if m.get("config") != config or m.get("episodes_done") != config.get(self.budget_key):
             return None
         return m
+
+    def load_run(self, out_dir: str | os.PathLike) -> dict[str, Any]:
+        """The ``config`` and curves of the run in ``out_dir`` (its ``dir`` added)."""
+        return {**_load(self.load)(out_dir), "dir": str(out_dir)}
 
 
 EXPERIMENTS: dict[str, ExperimentRunner] = {}
@@ -143,6 +162,8 @@ register_experiment(
         budget_key="steps",
         results=f"{_RUNS}:manipulation_results",
         tensorboard=False,
+        marker="evaluations.csv",
+        load=f"{_RUNS}:load_manipulation_run",
     )
 )
 register_experiment(
@@ -155,6 +176,8 @@ register_experiment(
         bonus_key=None,  # robust DSC has no count bonus
         results=f"{_RUNS}:dsc_results",
         tensorboard=False,
+        marker="episodes.jsonl",
+        load=f"{_RUNS}:load_dsc_run",
     )
 )
 
@@ -169,3 +192,19 @@ def get_experiment(name: str) -> ExperimentRunner:
             f"{suggest(name, list(EXPERIMENTS))} Add one with "
             "sb3_initsets.experiments.registry.register_experiment."
         ) from None
+
+
+def detect_experiment(run_dir: str | os.PathLike) -> str | None:
+    """The registered experiment whose run directory ``run_dir`` is, by the file only that
+    experiment writes (its ``marker``); None when it holds none (not a run directory).
+
+    A directory holding the markers of several experiments is refused (ValueError naming them).
+    """
+    d = Path(run_dir)
+    found = [name for name, r in EXPERIMENTS.items() if (d / r.marker).is_file()]
+    if len(found) > 1:
+        files = ", ".join(f"{EXPERIMENTS[n].marker} ({n})" for n in found)
+        raise ValueError(
+            f"{d} holds the files of several experiments: {files}; give each run its own directory"
+        )
+    return found[0] if found else None

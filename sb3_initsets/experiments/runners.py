@@ -32,6 +32,8 @@ __all__ = [
     "DSCRunConfig",
     "run_dsc_trial",
     "dsc_results",
+    "load_manipulation_run",
+    "load_dsc_run",
 ]
 
 
@@ -61,15 +63,21 @@ def manipulation_results(config: dict[str, Any], out_dir: str | os.PathLike) -> 
     """``config`` and the curves of the complete run in ``out_dir``: ``success`` (training
     success per episode, the moving average of the run's own plot), ``accuracy``,
     ``true_size``, ``predicted_size`` (per evaluation; absent when there was none)."""
-    from sb3_initsets.experiments.manipulation_plots import _window, load_run, moving_average
-
     out = Path(out_dir)
     done = _json(out / "finished.json")
     if not done or done.get("steps") != config.get("steps"):
         return None
     if _json(out / "config.json") != config:
         return None
-    cfg, ep, ev = load_run(out)
+    return load_manipulation_run(out)
+
+
+def load_manipulation_run(out_dir: str | os.PathLike) -> dict[str, Any]:
+    """``config`` (its ``config.json``) and the curves of :func:`manipulation_results` of the
+    run in ``out_dir``, complete or not (``initsets compare DIR...``)."""
+    from sb3_initsets.experiments.manipulation_plots import _window, load_run, moving_average
+
+    cfg, ep, ev = load_run(out_dir)
     res: dict[str, Any] = {"config": cfg}
     if ep:
         res["success"] = moving_average(ep["success"], _window(len(ep["success"]))).tolist()
@@ -174,8 +182,20 @@ def dsc_results(config: dict[str, Any], out_dir: str | os.PathLike) -> dict | No
         return None
     if _json(out / "config.json") != want or not (out / "episodes.jsonl").exists():
         return None
-    res: dict[str, Any] = {"config": config}
+    return {**_dsc_curves(out), "config": config}
+
+
+def load_dsc_run(out_dir: str | os.PathLike) -> dict[str, Any]:
+    """``config`` (the settings ``run_dsc`` recorded in ``config.json``: env_id, method, seed,
+    preset, episodes, config) and ``eval_success`` of the run in ``out_dir``, complete or not
+    (``initsets compare DIR...``)."""
+    out = Path(out_dir)
+    cfg = _json(out / "config.json")
+    if not isinstance(cfg, dict):
+        raise ValueError(f"{out} has episodes.jsonl but no readable config.json")
+    return {**_dsc_curves(out), "config": cfg}
+
+
+def _dsc_curves(out: Path) -> dict[str, Any]:
     _, success = dsc_experiment.eval_curve(dsc_experiment.read_rows(out))
-    if len(success):
-        res["eval_success"] = success.tolist()
-    return res
+    return {"eval_success": success.tolist()} if len(success) else {}

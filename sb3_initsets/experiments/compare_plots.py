@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -37,7 +38,8 @@ def plot_all(
         fig, ax = plt.subplots(figsize=(6.5, 4))
         for m, c in res["curves"].items():
             _band(ax, c["mean"], f"{m} (n={res['n'][m]})")
-        ax.set(xlabel="episode", ylabel=f"{ylabel} (mean, 95% CI)", ylim=(-0.02, 1.02))
+        label = "\n".join(textwrap.wrap(f"{ylabel} (mean, 95% CI)", 40))  # long ones: 2 lines
+        ax.set(xlabel="episode", ylabel=label, ylim=(-0.02, 1.02))
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
         fig.tight_layout()

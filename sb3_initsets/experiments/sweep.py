@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import logging
 import os
 import socket
 import time
@@ -264,6 +265,23 @@ def _warm_worker() -> None:
         importlib.import_module(target.partition(":")[0])
 
 
+LOCAL_RAY: dict[str, Any] = {
+    "env": {
+        "RAY_USAGE_STATS_ENABLED": "0",  # no usage-stats reporting (Ray's documented switch)
+        "RAY_enable_metrics_collection": "0",  # no metrics export to the node's metrics agent
+        "RAY_prestart_worker_first_driver": "0",  # no idle workers at start (trials get their own)
+    },
+    "init": {"logging_level": logging.WARNING},
+}
+"""Settings of the local Ray the sweep starts, to keep Ray's own processes from taking CPU from
+the trials on a small machine: ``env`` (environment variables Ray and Tune read, set where the
+user has not set them) and ``init`` (more ``ray.init`` keywords). The dashboard is off too
+(``include_dashboard=False``). See benchmarks/bench_ray_cpu.py for what each process costs."""
+
+
+_ADDED_ENV: list[str] = []
+
+
 def _start_ray(address: str | None, cpus: int | None, warm: str | None = None) -> Any:
     if address is not None:
         _check_address(address)
@@ -280,7 +298,10 @@ def _start_ray(address: str | None, cpus: int | None, warm: str | None = None) -
     # Local workers import the same sb3_initsets as this process (a worktree, not the install).
     # Ray can renice its workers (its worker_niceness setting); trials should run at this
     # process's priority (a user's `nice` still applies), not below it.
-    os.environ.setdefault("RAY_worker_niceness", "0")
+    for k, v in {"RAY_worker_niceness": "0", **LOCAL_RAY.get("env", {})}.items():
+        if k not in os.environ:  # the user's own setting wins; ours is undone by run_sweep
+            os.environ[k] = v
+            _ADDED_ENV.append(k)
     root = str(Path(__file__).resolve().parents[2])
     path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
     for attempt in (1, 2):
@@ -294,6 +315,7 @@ def _start_ray(address: str | None, cpus: int | None, warm: str | None = None) -
                     "env_vars": {"PYTHONPATH": path, _WARM_ENV: warm or ""},
                     "worker_process_setup_hook": f"{__name__}._warm_worker",
                 },
+                **LOCAL_RAY.get("init", {}),
             )
             return ray
         except Exception as e:  # Ray gives its raylet 30 s to register, too short on a busy host
@@ -343,6 +365,8 @@ def run_sweep(
         report.finished, report.failed = _fit(runner, todo, out, tensorboard, log)
     finally:
         ray.shutdown()
+        while _ADDED_ENV:
+            os.environ.pop(_ADDED_ENV.pop(), None)
     report.seconds = time.perf_counter() - t0
     return report
 

@@ -161,3 +161,42 @@ def test_worker_setup_hook_imports_the_experiments_module(monkeypatch) -> None:
     monkeypatch.setenv(sw._WARM_ENV, "colorsys:rgb_to_hsv")
     sw._warm_worker()
     assert "colorsys" in sys.modules
+
+
+def test_local_ray_is_started_lean_and_the_environment_is_restored(tmp_path, monkeypatch) -> None:
+    """ray.init gets the library's lean settings (no dashboard, metrics collection and idle
+    workers off, warnings only); a variable the user set wins; run_sweep undoes the rest."""
+    import logging
+    import os
+
+    seen = {}
+
+    class FakeRay:
+        def init(self, **kw):
+            seen["init"] = kw
+            seen["env"] = {
+                k: os.environ.get(k) for k in (*sw.LOCAL_RAY["env"], "RAY_worker_niceness")
+            }
+
+        def shutdown(self):
+            seen["shutdown"] = True
+
+    for k in (*sw.LOCAL_RAY["env"], "RAY_worker_niceness"):
+        monkeypatch.delenv(k, raising=False)
+    monkeypatch.setenv("RAY_prestart_worker_first_driver", "1")  # the user's choice
+    monkeypatch.setattr(sw, "require", lambda name, extra: FakeRay())
+    monkeypatch.setattr(sw, "_fit", lambda runner, todo, out, tb, log: ([t.name for t in todo], {}))
+    before = dict(os.environ)
+    trials = sw.plan_trials("accuracy", {"episodes": 2}, tmp_path, methods=["random"], seeds=[0])
+    rep = sw.run_sweep("accuracy", trials, tmp_path, cpus=2, log=lambda *a: None)
+    assert rep.finished == ["random-seed0"] and seen["shutdown"]
+    kw = seen["init"]
+    assert kw["include_dashboard"] is False and kw["logging_level"] == logging.WARNING
+    assert kw["num_cpus"] == 2 and kw["log_to_driver"] is False
+    assert seen["env"] == {
+        "RAY_USAGE_STATS_ENABLED": "0",
+        "RAY_enable_metrics_collection": "0",
+        "RAY_prestart_worker_first_driver": "1",
+        "RAY_worker_niceness": "0",
+    }
+    assert dict(os.environ) == before

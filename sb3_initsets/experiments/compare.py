@@ -1,8 +1,9 @@
 """``initsets compare``: aggregate runs by method with rliable, plot and tabulate.
 
 Runs are grouped by method (and bonus scale, when set); runs on different envs are different
-tasks. The score of a run on a curve (``overall_accuracy`` ...) is its last episode's value; the
-curves keep their episodes. A run is its ``metrics.json`` (the accuracy experiment's) or, for
+tasks. The score of a run on a curve (``overall_accuracy`` ...) is its own last value; the
+curves keep their episodes, cut to the shortest run of each method (runs of a step budget, as
+manipulation's, end after different episode counts). A run is its ``metrics.json`` (the accuracy experiment's) or, for
 any registered experiment, the dict its ``results`` function reads from its files (``initsets
 sweep`` passes those, with that experiment's env and bonus keys). :func:`compare_dirs` (``initsets
 compare DIR...``) tells each directory's experiment by its files
@@ -29,6 +30,7 @@ __all__ = [
     "load_runs",
     "method_label",
     "collect_scores",
+    "final_scores",
     "compare_runs",
     "compare_dirs",
     "DEFAULT_METRICS",
@@ -72,8 +74,28 @@ def collect_scores(
     """``{label: [runs, tasks, episodes]}`` of curve ``key`` and the task (env) names.
 
     Every (method, task) cell keeps its first ``min`` runs by seed so the array is rectangular
-    (rliable's stratified bootstrap needs it), and every run its first ``min`` episodes.
+    (rliable's stratified bootstrap needs it), and every run its first ``min`` episodes (runs
+    with a step budget end after different episode counts; :func:`final_scores` takes each
+    run's own last value).
     """
+    curves, _, tasks = _collect(runs, key, task_key, bonus_key)
+    return curves, tasks
+
+
+def final_scores(
+    runs: Sequence[Mapping[str, Any]],
+    key: str,
+    *,
+    task_key: str = "env_id",
+    bonus_key: str | None = _BONUS_KEY,
+) -> tuple[dict[str, np.ndarray], list[str]]:
+    """``{label: [runs, tasks]}``: each run's last value of curve ``key`` (the runs of
+    :func:`collect_scores`), and the task names."""
+    _, finals, tasks = _collect(runs, key, task_key, bonus_key)
+    return finals, tasks
+
+
+def _collect(runs, key, task_key, bonus_key):
     cells: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
     for r in sorted(runs, key=lambda r: r["config"].get("seed", 0)):
         if not len(r.get(key) or ()):
@@ -82,7 +104,7 @@ def collect_scores(
             r[key]
         )
     tasks = sorted({t for c in cells.values() for t in c})
-    out = {}
+    out, finals = {}, {}
     for label, by_task in cells.items():
         missing = [t for t in tasks if t not in by_task]
         if missing:
@@ -94,7 +116,10 @@ def collect_scores(
         out[label] = np.array(
             [[np.asarray(by_task[t][i][:T], dtype=np.float64) for t in tasks] for i in range(n)]
         )
-    return out, tasks
+        finals[label] = np.array(
+            [[float(by_task[t][i][-1]) for t in tasks] for i in range(n)], dtype=np.float64
+        )
+    return out, finals, tasks
 
 
 def compare_runs(
@@ -134,8 +159,7 @@ def compare_runs(
     agg_rows, poi_rows, prof_rows, curve_rows = [], [], [], []
     results: dict[str, dict[str, Any]] = {}
     for key in metrics:
-        curves3, tasks = collect_scores(runs, key, task_key=task_key, bonus_key=bonus_key)
-        final = {k: v[:, :, -1] for k, v in curves3.items()}
+        curves3, final, tasks = _collect(runs, key, task_key, bonus_key)
         res = {
             "tasks": tasks,
             "n": {k: v.shape[0] for k, v in final.items()},

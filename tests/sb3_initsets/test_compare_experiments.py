@@ -118,7 +118,8 @@ def test_compare_aggregates_manipulation_run_dirs(tmp_path, capsys) -> None:
 
     # evaluation curves (accuracy, true size), grouped by the bonus scale the runs set
     base = json.loads((runs / "random-seed0" / "config.json").read_text())
-    acc = {("random", 0): [0.2, 0.4], ("random", 1): [0.3, 0.5], ("gvf", 0): [0.5, 0.9]}
+    # random seed 1 evaluated 3 times: its score is its own last value, the curves stop at 2
+    acc = {("random", 0): [0.2, 0.4], ("random", 1): [0.3, 0.5, 0.1], ("gvf", 0): [0.5, 0.9]}
     acc[("gvf", 1)] = [0.6, 0.7]
     evdirs = []
     for (m, s), a in acc.items():
@@ -130,8 +131,11 @@ def test_compare_aggregates_manipulation_run_dirs(tmp_path, capsys) -> None:
     assert "gvf c=0.25" in text and "IQM accuracy" in text and "left out" not in text
     rows = _rows(out / "compare.csv")
     assert float(rows[("gvf c=0.25", "accuracy")]["mean"]) == pytest.approx(0.8)
-    assert float(rows[("random", "accuracy")]["mean"]) == pytest.approx(0.45)
-    assert float(rows[("random", "true_size")]["mean"]) == pytest.approx(0.225)
+    assert float(rows[("random", "accuracy")]["mean"]) == pytest.approx((0.4 + 0.1) / 2)
+    assert float(rows[("random", "true_size")]["mean"]) == pytest.approx((0.2 + 0.05) / 2)
+    curves = list(csv.DictReader(open(out / "compare_curves.csv")))
+    mine = [c for c in curves if c["method"] == "random" and c["metric"] == "accuracy"]
+    assert [float(c["mean"]) for c in mine] == pytest.approx([0.25, 0.45])
     assert (out / "compare_accuracy.png").stat().st_size > 0
 
 

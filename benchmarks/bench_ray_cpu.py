@@ -1,7 +1,7 @@
 """CPU-seconds of Ray's own processes during a 4-trial `initsets sweep` on a local Ray.
 
 Counts the CPU time (user + system, from /proc) of every process the local Ray starts (GCS,
-raylet, agents, idle and trial workers) and of the driver (Tune's controller), which measures
+raylet, agents, idle and trial workers) and of the driver (Tune's controller; less the sampler thread's own CPU), which measures
 Ray's own cost even on a machine that other work shares (unlike wall-clock times; see
 bench_ray_sweep.py for those). Arms, interleaved A B A B ...:
 
@@ -78,7 +78,8 @@ def one(arm: str, root: Path, episodes: int, horizon: int, cpus: int) -> dict:
             (kind_of(sampler["s"].cmd.get(pid, "")), c, sampler["s"].cmd.get(pid, "")[:100])
             for pid, c in sampler["s"].cpu.items()
         ],
-        "driver": driver_cpu() - c0,
+        "driver": driver_cpu() - c0 - sampler["s"].own_cpu,  # less the sampler thread's
+        "sampler": sampler["s"].own_cpu,
         "wall": time.perf_counter() - t0,
     }
 
@@ -97,7 +98,10 @@ def main() -> None:
         for arm in ("before", "lean"):
             x = one(arm, root / f"r{r}", args.episodes, args.horizon, args.cpus)
             res[arm].append(x)
-            print(f"round {r} {arm}: wall {x['wall']:.1f} s, driver CPU {x['driver']:.2f} s")
+            print(
+                f"round {r} {arm}: wall {x['wall']:.1f} s, driver CPU {x['driver']:.2f} s "
+                f"(sampler thread's {x['sampler']:.2f} s not counted)"
+            )
             print(table(x["kinds"]))
             top = list(x["threads"].items())[:8]
             print("  trial workers' threads: " + ", ".join(f"{n} {c:.2f}" for n, c in top))

@@ -12,12 +12,16 @@ Trials use the ``quick`` preset (the README's main job) with fewer sweeps and st
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from sb3_initsets.experiments import sweep as sw
-from sb3_initsets.experiments.accuracy import PRESETS, AccuracyConfig, run_accuracy
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from ray_cpu import RayCPU, table  # noqa: E402
+
+from sb3_initsets.experiments import sweep as sw  # noqa: E402
+from sb3_initsets.experiments.accuracy import PRESETS, AccuracyConfig, run_accuracy  # noqa: E402
 
 
 def main() -> None:
@@ -50,11 +54,22 @@ def main() -> None:
     stamps: dict[str, float] = {}
     start_ray, fit = sw._start_ray, sw._fit
 
+    cpu: dict[str, RayCPU] = {}
+
+    class _Ray:  # samples Ray's processes' CPU time once more just before they end
+        def __init__(self, ray):
+            self.ray = ray
+
+        def shutdown(self):
+            cpu["kinds"] = cpu["s"].stop()
+            self.ray.shutdown()
+
     def timed_start(*a, **k):
         stamps["init0"] = time.time()
+        cpu["s"] = RayCPU(interval=1.0).start()  # about 6 ms of CPU a second
         r = start_ray(*a, **k)
         stamps["init1"] = time.time()
-        return r
+        return _Ray(r)
 
     def timed_fit(*a, **k):
         stamps["fit0"] = time.time()
@@ -95,6 +110,8 @@ def main() -> None:
         f"  Ray shut-down and the rest: {w1 - stamps['fit1']:6.1f} s; before ray.init: "
         f"{stamps['init0'] - w0:5.1f} s"
     )
+    print("CPU-seconds of the processes the local Ray started (sampled every 1 s, /proc):")
+    print(table(cpu["kinds"]))
 
 
 if __name__ == "__main__":

@@ -88,6 +88,9 @@ class RayCPU:
         """``(pid, tid) -> (name, cpu)``. Python threads keep the process's name (a trial runs
         in one of a worker's Python threads); Ray's C++ threads (core worker, gRPC, io) name
         themselves."""
+        self.own_cpu = 0.0
+        """CPU seconds of the sampler thread itself (in this process: subtract it from the
+        driver's)."""
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, daemon=True)
 
@@ -96,8 +99,10 @@ class RayCPU:
         return self
 
     def _loop(self) -> None:
+        t0 = time.thread_time()
         while not self._stop.is_set():
             self.sample()
+            self.own_cpu = time.thread_time() - t0
             self._stop.wait(self.interval)
 
     def sample(self) -> None:

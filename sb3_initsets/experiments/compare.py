@@ -1,10 +1,15 @@
 """``initsets compare``: aggregate runs by method with rliable, plot and tabulate.
 
 Runs are grouped by method (and bonus scale, when set); runs on different envs are different
-tasks. The score of a run on a curve (``overall_accuracy`` ...) is its last episode's value; the
-curves keep their episodes. A run is its ``metrics.json`` (the accuracy experiment's) or, for
+tasks. The score of a run on a curve (``overall_accuracy`` ...) is its own last value; the
+curves keep their episodes, cut to the shortest run of each method (runs of a step budget, as
+manipulation's, end after different episode counts). A run is its ``metrics.json`` (the accuracy experiment's) or, for
 any registered experiment, the dict its ``results`` function reads from its files (``initsets
-sweep`` passes those, with that experiment's env and bonus keys). See :mod:`sb3_initsets.experiments.stats` for the estimators.
+sweep`` passes those, with that experiment's env and bonus keys). :func:`compare_dirs` (``initsets
+compare DIR...``) tells each directory's experiment by its files
+(:func:`~sb3_initsets.experiments.registry.detect_experiment`), reads it with that experiment's
+``load`` and compares that experiment's curves. See :mod:`sb3_initsets.experiments.stats` for
+the estimators.
 """
 
 from __future__ import annotations
@@ -20,7 +25,16 @@ import numpy as np
 
 from sb3_initsets.experiments import stats
 
-__all__ = ["load_run", "method_label", "collect_scores", "compare_runs", "DEFAULT_METRICS"]
+__all__ = [
+    "load_run",
+    "load_runs",
+    "method_label",
+    "collect_scores",
+    "final_scores",
+    "compare_runs",
+    "compare_dirs",
+    "DEFAULT_METRICS",
+]
 
 DEFAULT_METRICS = {
     "overall_accuracy": "accuracy over S0 x O",
@@ -60,8 +74,28 @@ def collect_scores(
     """``{label: [runs, tasks, episodes]}`` of curve ``key`` and the task (env) names.
 
     Every (method, task) cell keeps its first ``min`` runs by seed so the array is rectangular
-    (rliable's stratified bootstrap needs it), and every run its first ``min`` episodes.
+    (rliable's stratified bootstrap needs it), and every run its first ``min`` episodes (runs
+    with a step budget end after different episode counts; :func:`final_scores` takes each
+    run's own last value).
     """
+    curves, _, tasks = _collect(runs, key, task_key, bonus_key)
+    return curves, tasks
+
+
+def final_scores(
+    runs: Sequence[Mapping[str, Any]],
+    key: str,
+    *,
+    task_key: str = "env_id",
+    bonus_key: str | None = _BONUS_KEY,
+) -> tuple[dict[str, np.ndarray], list[str]]:
+    """``{label: [runs, tasks]}``: each run's last value of curve ``key`` (the runs of
+    :func:`collect_scores`), and the task names."""
+    _, finals, tasks = _collect(runs, key, task_key, bonus_key)
+    return finals, tasks
+
+
+def _collect(runs, key, task_key, bonus_key):
     cells: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
     for r in sorted(runs, key=lambda r: r["config"].get("seed", 0)):
         if not len(r.get(key) or ()):
@@ -70,7 +104,7 @@ def collect_scores(
             r[key]
         )
     tasks = sorted({t for c in cells.values() for t in c})
-    out = {}
+    out, finals = {}, {}
     for label, by_task in cells.items():
         missing = [t for t in tasks if t not in by_task]
         if missing:
@@ -82,7 +116,10 @@ def collect_scores(
         out[label] = np.array(
             [[np.asarray(by_task[t][i][:T], dtype=np.float64) for t in tasks] for i in range(n)]
         )
-    return out, tasks
+        finals[label] = np.array(
+            [[float(by_task[t][i][-1]) for t in tasks] for i in range(n)], dtype=np.float64
+        )
+    return out, finals, tasks
 
 
 def compare_runs(
@@ -122,8 +159,7 @@ def compare_runs(
     agg_rows, poi_rows, prof_rows, curve_rows = [], [], [], []
     results: dict[str, dict[str, Any]] = {}
     for key in metrics:
-        curves3, tasks = collect_scores(runs, key, task_key=task_key, bonus_key=bonus_key)
-        final = {k: v[:, :, -1] for k, v in curves3.items()}
+        curves3, final, tasks = _collect(runs, key, task_key, bonus_key)
         res = {
             "tasks": tasks,
             "n": {k: v.shape[0] for k, v in final.items()},
@@ -165,6 +201,61 @@ def compare_runs(
     if absent:
         table += f"\n(no run has values of {absent}: left out)"
     return table
+
+
+def load_runs(
+    run_dirs: Sequence[str | Path],
+) -> tuple[Any, list[dict[str, Any]], list[str]]:
+    """``(experiment, runs, skipped)``: the registered experiment (an
+    :class:`~sb3_initsets.experiments.registry.ExperimentRunner`) whose run directories
+    ``run_dirs`` are, each run read by it, and the directories that hold no run (e.g. a
+    ``compare`` folder caught by a glob). Runs of several experiments are refused (ValueError
+    naming each experiment's directories), as is a list without any run."""
+    from sb3_initsets.experiments.registry import EXPERIMENTS, detect_experiment
+
+    by_exp: dict[str, list[str]] = defaultdict(list)
+    skipped = []
+    for d in map(str, run_dirs):
+        exp = detect_experiment(d) if Path(d).is_dir() else None
+        if exp is None:
+            skipped.append(d)
+        else:
+            by_exp[exp].append(d)
+    if not by_exp:
+        marks = ", ".join(f"{r.marker} ({n})" for n, r in EXPERIMENTS.items())
+        raise ValueError(f"no run directories among {list(map(str, run_dirs))}: none holds {marks}")
+    if len(by_exp) > 1:
+        parts = "; ".join(f"{exp}: {' '.join(ds)}" for exp, ds in by_exp.items())
+        raise ValueError(
+            f"the runs are of different experiments ({parts}); compare one experiment's runs "
+            "at a time"
+        )
+    ((name, dirs),) = by_exp.items()
+    runner = EXPERIMENTS[name]
+    return runner, [runner.load_run(d) for d in dirs], skipped
+
+
+def compare_dirs(
+    run_dirs: Sequence[str | Path], out_dir: str | Path, *, reps: int = 2000, seed: int = 0
+) -> str:
+    """:func:`compare_runs` of the run directories of any one registered experiment (the
+    accuracy experiment, ``initsets manipulation``, ``initsets dsc`` ...), with that
+    experiment's curves, task and bonus keys; the table names the experiment and any
+    directories skipped for holding no run (see :func:`load_runs`)."""
+    runner, runs, skipped = load_runs(run_dirs)
+    table = compare_runs(
+        runs,
+        out_dir,
+        metrics=runner.metrics,
+        reps=reps,
+        seed=seed,
+        task_key=runner.env_key,
+        bonus_key=runner.bonus_key,
+    )
+    head = f"{runner.name} experiment: {len(runs)} run(s)"
+    if skipped:
+        head += f" (skipped, no run in them: {' '.join(skipped)})"
+    return f"{head}\n{table}"
 
 
 def _csv(path: Path, header: list[str], rows: list[list]) -> None:

@@ -184,6 +184,34 @@ def summarize(out: Path, sweeps: int | None = None) -> str:
     return "\n".join(lines)
 
 
+def plot(out: Path, path: Path, variants: list[str]) -> None:
+    """True size and greedy success per sweep, mean over seeds with the seeds' range shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
+    for v in variants:
+        runs = [json.loads(f.read_text()) for f in sorted(out.glob(f"{v}-s*.json"))]
+        if not runs:
+            continue
+        for ax, key in zip(axes, ("true_size", "greedy_success")):
+            n = min(len(r[key]) for r in runs)
+            a = np.array([r[key][:n] for r in runs])
+            x = np.arange(n)
+            (line,) = ax.plot(x, a.mean(0), label=f"{v} ({len(runs)} seeds)")
+            ax.fill_between(x, a.min(0), a.max(0), color=line.get_color(), alpha=0.15)
+    axes[0].set(title="behaviour policy (true size)", xlabel="sweep", ylabel="success over pairs")
+    axes[1].set(title="greedy policy", xlabel="sweep")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--variants", default="dqn,plain,full")
@@ -195,9 +223,14 @@ def main() -> None:
     p.add_argument("--net", default="256,256")
     p.add_argument("--summarize", action="store_true", help="print the table of --out and exit")
     p.add_argument("--sweeps", type=int, default=None, help="with --summarize: sweeps shown")
+    p.add_argument(
+        "--plot", type=Path, default=None, help="with --summarize: also a PNG of --variants"
+    )
     args = p.parse_args()
     if args.summarize:
         print(summarize(args.out, args.sweeps))
+        if args.plot:
+            plot(args.out, args.plot, args.variants.split(","))
         return
     args.net = [int(v) for v in args.net.split(",")]
     args.out.mkdir(parents=True, exist_ok=True)

@@ -9,28 +9,28 @@ the measured success rate, the IVF's mean value and the mean absolute error betw
     python examples/ivf_callback_four_rooms.py            # 20,000 steps
     python examples/ivf_callback_four_rooms.py --steps 600 --threads 2
 
-Expected output (seed 0; 193 s on 2 shared CPU cores, other jobs running):
+Expected output (seed 0; 76 s on 2 shared CPU cores, other jobs running):
 
     option          MC success   mean V     MAE
-    top_left             0.265    0.186   0.124
-    top_right            0.296    0.132   0.218
-    bottom_left          0.281    0.229   0.183
-    bottom_right         0.281    0.307   0.162
-    MAE over 1040 (option, start state) pairs: 0.172
-      on the 292 successful pairs: 0.426
-      on the 748 failed pairs: 0.073
-    AUC of V as a predictor of success: 0.919
-    20000 steps, 9940 IVF updates, 193 s
+    top_left             0.265    0.120   0.172
+    top_right            0.296    0.166   0.265
+    bottom_left          0.281    0.226   0.185
+    bottom_right         0.281    0.297   0.167
+    MAE over 1040 (option, start state) pairs: 0.198
+      on the 292 successful pairs: 0.491
+      on the 748 failed pairs: 0.083
+    AUC of V as a predictor of success: 0.906
+    20000 steps, 9940 IVF updates, 76 s
 
-With the current ``IVFCallback()`` defaults the IVF ranks the start states well (AUC 0.92: a
-pair the policy succeeds from gets a higher V than a failed one 92% of the time) and is close
-to 0 where the policy fails (MAE 0.073 on those pairs), but it underestimates where the policy
-succeeds (MAE 0.426 there): the issue's target of an MAE below 0.1 is not met at this budget
-(0.172 over all pairs). The Monte Carlo success rates are those of the greedy policy DQN
-reaches in 20,000 steps with ``train_freq=1``; they repeat exactly from run to run, the IVF's
-numbers do not (``IVFCallback`` builds its IVF without a seed, so its minibatches differ): a
-second run of the same command gave MAE 0.202 (0.553 on the successful pairs, 0.065 on the
-failed) and AUC 0.890, in 286 s.
+With the current ``IVFCallback()`` defaults the IVF ranks the start states well (AUC 0.91: a
+pair the policy succeeds from gets a higher V than a failed one 91% of the time) and is close
+to 0 where the policy fails (MAE 0.083 on those pairs), but it underestimates where the policy
+succeeds (MAE 0.491 there), the pairs the greedy policy has only recently learned: the issue's
+aim of an MAE below 0.1 is not met at this budget (0.198 over all pairs; predicting 0
+everywhere scores 0.281). The Monte Carlo success rates are those of the greedy policy DQN
+reaches in 20,000 steps with ``train_freq=1``. The IVF is seeded from the model's seed, so
+the whole block repeats from run to run (before that fix, two unseeded runs gave MAE 0.172 and
+0.202).
 """
 
 from __future__ import annotations

@@ -11,26 +11,27 @@ error per option.
     python examples/ivf_callback_point_mass.py            # 5,000 steps
     python examples/ivf_callback_point_mass.py --steps 300
 
-Expected output (seed 0; 35 s on 2 shared CPU cores, other jobs running):
+Expected output (seed 0; 28 s on 2 shared CPU cores, other jobs running; two runs gave the
+same block):
 
     option      MC success   mean V     MAE
-    corner_0         0.400    0.341   0.125
-    corner_1         0.520    0.447   0.244
-    corner_2         0.160    0.337   0.421
-    corner_3         0.040    0.329   0.300
-    MAE over 100 (option, start state) pairs: 0.272
-      on the 28 successful pairs: 0.337
-      on the 72 failed pairs: 0.247
-    AUC of V as a predictor of success: 0.826
-    5000 steps, 2440 IVF updates, 35 s
+    corner_0         0.400    0.349   0.114
+    corner_1         0.520    0.391   0.252
+    corner_2         0.160    0.385   0.452
+    corner_3         0.040    0.453   0.419
+    MAE over 100 (option, start state) pairs: 0.309
+      on the 28 successful pairs: 0.348
+      on the 72 failed pairs: 0.294
+    AUC of V as a predictor of success: 0.787
+    5000 steps, 2440 IVF updates, 28 s
 
-With the current ``IVFCallback()`` defaults the IVF ranks the start states usefully (AUC
-0.83: a successful pair gets a higher V than a failed one 83% of the time), but its values are
-not calibrated: their per-option means sit between 0.33 and 0.45 while success is 0 or 1 per
-pair, so the MAE (0.27) is far from the issue's target of 0.1 at this budget. The policy's
-numbers repeat exactly from run to run, the IVF's do not (``IVFCallback`` builds its IVF
-without a seed, so its minibatches differ): a second run of the same command gave MAE 0.293
-(0.347 on the successful pairs, 0.273 on the failed) and AUC 0.801, in 98 s.
+With the current ``IVFCallback()`` defaults the IVF ranks the start states somewhat (AUC
+0.79: a successful pair gets a higher V than a failed one 79% of the time), but its values are
+not calibrated: their per-option means sit between 0.35 and 0.45 while success is 0 or 1 per
+pair, so the MAE (0.31) is above even the constant 0's (0.28) and far from the issue's aim of
+0.1 at this budget: TD3's greedy policy is still changing fast at 5,000 steps (docs/learners.md,
+"The policy moves under the IVF"). The IVF is seeded from the model's seed, so the block
+repeats (before that fix, two unseeded runs gave MAE 0.272 and 0.293, AUC 0.826 and 0.801).
 """
 
 from __future__ import annotations

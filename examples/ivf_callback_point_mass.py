@@ -11,8 +11,7 @@ error per option.
     python examples/ivf_callback_point_mass.py            # 5,000 steps
     python examples/ivf_callback_point_mass.py --steps 300
 
-Expected output (seed 0; 28 s on 2 shared CPU cores, other jobs running; two runs gave the
-same block):
+Expected output (seed 0; 28 s on 2 shared CPU cores, other jobs running; 2 runs, same block):
 
     option      MC success   mean V     MAE
     corner_0         0.400    0.349   0.114

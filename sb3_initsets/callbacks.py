@@ -202,8 +202,8 @@ class IVFCallback(_OptionCallback):
         learning rate 3e-3, tau 0.05, batch 128, cross-entropy loss) and Table 4's defaults for
         the rest.
     :param train_freq: run IVF updates every ``train_freq`` env steps (callback calls).
-        Default: one IVF update for every two of the model's gradient steps, i.e. ``8 *
-        model.train_freq / model.gradient_steps`` (4 updates every 32 steps for SB3 DQN's
+        Default: one IVF update for every two of the model's gradient steps, i.e. ``2 *
+        gradient_steps * model.train_freq / model.gradient_steps`` (4 every 32 steps for SB3 DQN's
         defaults, every 8 for TD3, SAC or ``DQN(train_freq=1)``), so the IVF keeps up with a
         model that updates often at a fixed share of its cost; 32 when the model trains per
         episode or has no such schedule.

@@ -89,6 +89,20 @@ class DSCConfig:
     #: bounds are real ranges: the Ant maze's +-1e4 placeholder bounds would flatten its joint
     #: entries to ~0 (its smoke test then grows no option). See docs/results-dsc.md.
     scale_inputs: bool = False
+    #: HER "future" relabelling on top of the reference's two copies: every transition is also
+    #: stored with this many goals achieved later in its rollout (an implementation knob, not a
+    #: paper setting; 0 = the reference's pursued + final copies only). See docs/results-dsc.md.
+    her_future_goals: int = 0
+    #: goal babbling before the first episode (an implementation knob, not a paper setting;
+    #: 0 = none, as the reference): this many primitive steps in which the shared TD3 pursues
+    #: goals drawn uniformly within ``babble_radius`` (per goal coordinate) of each babble
+    #: rollout's start (the training domain's random starts, ``babble_horizon`` steps, epsilon
+    #: ``epsilon_explore``), stored with the same relabelling and trained at ``updates_per_step``.
+    #: Only the policy learns from them (not the IVF, not the classifiers); the episode budget
+    #: is unchanged. See docs/results-dsc.md.
+    babble_steps: int = 0
+    babble_radius: float = 2.5
+    babble_horizon: int = 50
     #: TD3 gradient steps per primitive step (the reference: 2, one per stored copy).
     updates_per_step: float = 2.0
     # -- the IVF ------------------------------------------------------------------------
@@ -145,11 +159,19 @@ class DSCConfig:
             "classifier_epochs",
             "classifier_batch_size",
             "classifier_max_examples",
+            "babble_horizon",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be a positive int, got {v!r}")
-        for name in ("warmup_episodes", "gestation", "epsilon_hits", "positive_tail"):
+        for name in (
+            "warmup_episodes",
+            "gestation",
+            "epsilon_hits",
+            "positive_tail",
+            "her_future_goals",
+            "babble_steps",
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"{name} must be an int >= 0, got {v!r}")
@@ -162,6 +184,8 @@ class DSCConfig:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if not isinstance(self.scale_inputs, (bool, np.bool_)):
             raise ValueError(f"scale_inputs must be a bool, got {self.scale_inputs!r}")
+        if not self.babble_radius > 0:
+            raise ValueError(f"babble_radius must be > 0, got {self.babble_radius!r}")
         if self.softmax_temperature <= 0:
             raise ValueError(f"softmax_temperature must be > 0, got {self.softmax_temperature}")
 

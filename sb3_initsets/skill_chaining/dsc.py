@@ -152,6 +152,7 @@ class RobustDSC:
             policy_delay=c.policy_delay,
             action_noise=c.action_noise,
             scale_inputs=c.scale_inputs,
+            her_future_goals=c.her_future_goals,
             seed=seed,
         )
         self.ivf = IVF(
@@ -190,6 +191,7 @@ class RobustDSC:
         self._global_hits = 0
         self.episodes = 0  # training + warm-up episodes so far
         self.total_steps = 0
+        self.babble_steps = 0  # goal-babbling steps done (config.babble_steps)
         self.history: list[dict[str, Any]] = []
         self._add_global_option()
         self._add_chain_option(parent=None)
@@ -429,6 +431,40 @@ class RobustDSC:
             assert parent is not None  # should_grow implies every option is mature
             self._add_chain_option(parent.index)
 
+    def babble(self) -> int:
+        """Run the goal-babbling steps still due (``config.babble_steps``); returns how many.
+
+        Each babble rollout starts at the training domain's random start and pursues a goal
+        drawn uniformly within ``babble_radius`` of its achieved goal (clipped to the goal
+        space) for up to ``babble_horizon`` steps, stopping at the goal. Its transitions go to
+        the policy only (same relabelling, ``updates_per_step`` TD3 updates per step); they
+        do not count as task episodes or task steps.
+        """
+        c = self.config
+        dom = self.domain
+        lo, hi = self.goal_space.low, self.goal_space.high
+        done = 0
+        while self.babble_steps < c.babble_steps:
+            obs, _ = dom.reset()  # type: ignore[attr-defined]
+            ag0 = np.asarray(dom.achieved_goal(), np.float32)
+            r = c.babble_radius
+            g = np.clip(ag0 + self.rng.uniform(-r, r, self.goal_dim), lo, hi).astype(np.float32)
+            n = min(c.babble_horizon, c.babble_steps - self.babble_steps)
+            states, achieved, acts = [np.asarray(obs, np.float32)], [ag0], []
+            for _ in range(n):
+                a = self.agent.act(states[-1], g, epsilon=c.epsilon_explore)
+                obs, *_ = dom.step(a)  # type: ignore[attr-defined]
+                states.append(np.asarray(obs, np.float32))
+                achieved.append(np.asarray(dom.achieved_goal(), np.float32))
+                acts.append(a)
+                self.agent.train(c.updates_per_step)
+                if self.goal_test(achieved[-1], g):
+                    break
+            self.agent.add_rollout(np.stack(states), np.stack(achieved), np.stack(acts), g)
+            self.babble_steps += len(acts)
+            done += len(acts)
+        return done
+
     def learn(self, n_episodes: int, *, callback: Callable[[dict], None] | None = None) -> list:
         """Run ``n_episodes`` more training episodes (warm-up first) with their evaluation
         episodes; returns their log rows (also appended to ``history``)."""
@@ -437,6 +473,8 @@ class RobustDSC:
         if n_episodes < 0:
             raise ValueError(f"n_episodes must be >= 0, got {n_episodes}")
         c = self.config
+        if n_episodes and self.babble_steps < c.babble_steps:
+            self.babble()
         rows = []
         for _ in range(int(n_episodes)):
             warm = self.episodes < c.warmup_episodes

@@ -84,6 +84,7 @@ def state(dsc: RobustDSC) -> dict[str, Any]:
         "dsc": {
             "episodes": dsc.episodes,
             "total_steps": dsc.total_steps,
+            "babble_steps": dsc.babble_steps,
             "global_hits": dsc._global_hits,
             "rng": dsc.rng,
             "domain_rng": dsc.domain.np_random,  # type: ignore[attr-defined]
@@ -130,6 +131,7 @@ def restore(dsc: RobustDSC, st: dict[str, Any]) -> None:
         c.negatives.load(o["negatives"])
     d = st["dsc"]
     dsc.episodes, dsc.total_steps = int(d["episodes"]), int(d["total_steps"])
+    dsc.babble_steps = int(d.get("babble_steps", 0))  # (checkpoints before goal babbling)
     dsc._global_hits = int(d["global_hits"])
     dsc.rng = d["rng"]
     dsc.domain.np_random = d["domain_rng"]  # type: ignore[attr-defined]

@@ -78,6 +78,10 @@ class GoalTD3:
         scale_inputs: the networks see ``[s, g]`` mapped to [-1, 1] by the spaces' bounds
             (:class:`BoxScaler`; only where the bounds are real ranges); False (default) feeds
             raw values.
+        her_future_goals: k > 0 adds HER's "future" relabelling (Andrychowicz et al. 2017):
+            every transition ``t`` is also stored with ``k`` goals achieved at uniformly drawn
+            later steps ``t' in [t + 1, T]`` of the same rollout. 0 (default) stores only the
+            reference's two copies (pursued goal, final achieved goal).
         seed: seeds the networks and the exploration.
     """
 
@@ -99,8 +103,16 @@ class GoalTD3:
         policy_delay: int = 2,
         action_noise: float = 0.1,
         scale_inputs: bool = False,
+        her_future_goals: int = 0,
         seed: int | None = None,
     ) -> None:
+        if isinstance(her_future_goals, bool) or not isinstance(
+            her_future_goals, (int, np.integer)
+        ):
+            raise TypeError(f"her_future_goals must be an int, got {her_future_goals!r}")
+        if her_future_goals < 0:
+            raise ValueError(f"her_future_goals must be >= 0, got {her_future_goals}")
+        self.her_future_goals = int(her_future_goals)
         self.obs_dim = int(np.prod(observation_space.shape))
         self.goal_dim = int(goal_space.shape[0])
         low = np.concatenate([observation_space.low.ravel(), goal_space.low]).astype(np.float32)
@@ -177,23 +189,51 @@ class GoalTD3:
         ag = np.asarray(achieved, np.float32)
         act = np.asarray(actions, np.float32)
         scaled = 2.0 * (act - self._lo) / (self._hi - self._lo) - 1.0
+        goals = [np.asarray(goal, np.float32), ag[-1]]
+        # (state, next state, action, next achieved goal, goal) per stored copy
+        parts = [
+            (obs[:-1], obs[1:], scaled, ag[1:], np.broadcast_to(g, (T, self.goal_dim)))
+            for g in goals
+        ]
+        if self.her_future_goals:
+            # HER "future": k goals per transition, achieved at a later step t' in [t+1, T]
+            t = np.repeat(np.arange(T), self.her_future_goals)
+            future = t + 1 + (self.rng.random(len(t)) * (T - t)).astype(np.int64)
+            parts.append((obs[t], obs[t + 1], scaled[t], ag[t + 1], ag[future]))
+        o, no, a, nag, g = (np.concatenate(v) for v in zip(*parts))
+        # a transition that reaches its goal gets reward 0 and ends its TD target there;
+        # nothing after it is dropped (the rollout may pass its final position, or a child's
+        # subgoal, before it ends)
+        hit = np.asarray(self.goal_reached(nag, g), bool)
+        self._extend(
+            np.concatenate([o, g], 1),
+            np.concatenate([no, g], 1),
+            a,
+            np.where(hit, 0.0, -1.0).astype(np.float32),
+            hit.astype(np.float32),
+        )
+
+    def _extend(
+        self, x: np.ndarray, nx: np.ndarray, a: np.ndarray, r: np.ndarray, done: np.ndarray
+    ) -> None:
+        """Write ``N`` transitions into the SB3 replay at once (ring order, as ``add`` does)."""
         buf = self.model.replay_buffer
-        # every transition twice (the reference's HER): a transition that reaches the goal
-        # gets reward 0 and ends its TD target there; nothing after it is dropped (the
-        # rollout may pass its final position, or a child's subgoal, before it ends)
-        for g in (np.asarray(goal, np.float32), ag[-1]):
-            hit = np.asarray(self.goal_reached(ag[1:], g), bool)
-            x, nx = self._joint(obs[:-1], g), self._joint(obs[1:], g)
-            r = np.where(hit, 0.0, -1.0).astype(np.float32)
-            for t in range(T):
-                buf.add(
-                    x[t : t + 1],
-                    nx[t : t + 1],
-                    scaled[t : t + 1],
-                    r[t : t + 1],
-                    hit[t : t + 1],
-                    [{}],
-                )
+        n, size = len(x), buf.buffer_size
+        if n > size:  # only the newest ``size`` survive a wrap, as with ``add``
+            x, nx, a, r, done = x[-size:], nx[-size:], a[-size:], r[-size:], done[-size:]
+            buf.pos = (buf.pos + n - size) % size
+            n = size
+        idx = (buf.pos + np.arange(n)) % size
+        buf.observations[idx, 0] = x
+        buf.next_observations[idx, 0] = nx
+        buf.actions[idx, 0] = a
+        buf.rewards[idx, 0] = r
+        buf.dones[idx, 0] = done
+        if buf.handle_timeout_termination:
+            buf.timeouts[idx, 0] = 0.0
+        if buf.pos + n >= size:
+            buf.full = True
+        buf.pos = (buf.pos + n) % size
 
     def train(self, steps: float) -> int:
         """Run ``steps`` (fractional steps accumulate) gradient steps once the replay can fill

@@ -140,3 +140,108 @@ def test_td3_networks_see_inputs_scaled_to_unit_range() -> None:
     np.testing.assert_allclose(BoxScaler(inf)(x).numpy(), x.numpy())  # unbounded: unchanged
     with pytest.raises(ValueError, match="scale_inputs must be a bool"):
         PRESETS["cpu"].replace(scale_inputs="yes")
+
+
+# -- goal babbling (config.babble_steps) -------------------------------------------------------
+def _babble_toy(**changes: object) -> RobustDSC:
+    from sb3_initsets.learners.toy_envs import PointMassEnv
+
+    cfg = (
+        PRESETS["cpu"]
+        .replace(
+            episode_steps=30,
+            option_horizon=10,
+            warmup_episodes=1,
+            gestation=1,
+            net_arch=(16, 16),
+            batch_size=16,
+            buffer_size=5_000,
+            ivf_net_arch=(16, 16),
+            ivf_buffer_size=5_000,
+            ivf_batch_size=16,
+            classifier_net_arch=(16,),
+            classifier_epochs=1,
+            classifier_min_examples=0,
+            updates_per_step=1.0,
+            babble_steps=40,
+            babble_horizon=10,
+            babble_radius=0.3,
+            her_future_goals=2,
+        )
+        .replace(**changes)
+    )
+    return RobustDSC(PointMassEnv(), eval_reset_options={"start_state": 24}, config=cfg, seed=0)
+
+
+def test_goal_babbling_trains_only_the_policy_on_nearby_goals() -> None:
+    """Babble rollouts: goals within the radius of their start (per coordinate), at most
+    ``babble_horizon`` steps, stopped at the goal; stored for the policy (2 + k copies per
+    transition) and trained; nothing reaches the IVF, the classifiers, the task-step count or
+    the history."""
+    dsc = _babble_toy()
+    seen: list[tuple[np.ndarray, ...]] = []
+    add = dsc.agent.add_rollout
+
+    def spy(obs: np.ndarray, ach: np.ndarray, acts: np.ndarray, goal: np.ndarray) -> None:
+        seen.append((np.array(ach), np.array(goal)))
+        add(obs, ach, acts, goal)
+
+    dsc.agent.add_rollout = spy  # type: ignore[method-assign]
+    assert dsc.babble() == 40 and dsc.babble_steps == 40
+    assert dsc.babble() == 0  # done once
+    assert sum(len(a) - 1 for a, _ in seen) == 40
+    for ach, g in seen:
+        assert 1 <= len(ach) - 1 <= 10
+        assert np.all(np.abs(g - np.clip(ach[0], -1, 1)) <= 0.3 + 1e-6)
+        reached = np.asarray(dsc.goal_test(ach[1:], g))
+        assert not reached[:-1].any()  # stops at the first reach
+        # ... or at the horizon, or (the last one) where the babble budget runs out
+        assert reached[-1] or len(ach) - 1 == 10 or ach is seen[-1][0]
+    assert dsc.agent.model.replay_buffer.size() == 40 * (2 + 2)
+    assert dsc.agent.n_updates > 0
+    assert len(dsc.ivf) == 0 and dsc.total_steps == 0 and dsc.episodes == 0
+    assert all(o.rollouts == 0 for o in dsc.chain.options) and dsc.history == []
+
+
+def test_goal_babbling_runs_once_before_the_first_episode_and_resumes() -> None:
+    from sb3_initsets.skill_chaining import resume
+
+    idle = _babble_toy()
+    idle.learn(0)
+    assert idle.babble_steps == 0  # learn(0) runs nothing
+    dsc = _babble_toy()
+    dsc.learn(1)
+    assert dsc.babble_steps == 40 and dsc.total_steps == 30  # babble steps are not task steps
+    twin = _babble_toy()
+    resume.restore(twin, resume.state(dsc))
+    assert twin.babble_steps == 40
+    a, b = dsc.learn(2), twin.learn(2)  # no second babble; the same continuation
+    assert twin.babble_steps == 40
+    assert [r["return"] for r in a] == [r["return"] for r in b]
+    assert dsc.agent.n_updates == twin.agent.n_updates
+
+
+def test_goal_babbling_off_by_default_and_validated() -> None:
+    assert PRESETS["paper"].babble_steps == 0 and PRESETS["cpu"].babble_steps == 0
+    with pytest.raises(ValueError, match="babble_radius must be > 0, got 0"):
+        PRESETS["cpu"].replace(babble_radius=0)
+    with pytest.raises(ValueError, match="babble_steps must be an int >= 0, got -1"):
+        PRESETS["cpu"].replace(babble_steps=-1)
+    with pytest.raises(ValueError, match="babble_horizon must be a positive int, got 0"):
+        PRESETS["cpu"].replace(babble_horizon=0)
+
+
+@pytest.mark.slow
+def test_goal_babbling_grows_the_point_maze_chain_within_the_cpu_budget() -> None:
+    """The measured fix (docs/results-dsc.md): with 8,000 babble steps, HER "future" k = 4
+    and 1 TD3 update per step, the cpu preset's 60-episode run on InitSet-PointMediumMaze-v0
+    creates a second option and succeeds in evaluation (about 3 minutes)."""
+    cfg = PRESETS["cpu"].replace(
+        method="weighted", her_future_goals=4, updates_per_step=1.0, babble_steps=8000
+    )
+    from sb3_initsets.skill_chaining.experiment import make_dsc
+
+    dsc = make_dsc("InitSet-PointMediumMaze-v0", cfg, seed=0)  # as `initsets dsc` builds it
+    dsc.learn(CPU_EPISODES)
+    assert len(dsc.chain) >= 2
+    assert any(r["success"] for r in dsc.history if r["kind"] == "eval")

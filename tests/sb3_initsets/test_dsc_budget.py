@@ -235,7 +235,7 @@ def test_goal_babbling_off_by_default_and_validated() -> None:
 def test_goal_babbling_grows_the_point_maze_chain_within_the_cpu_budget() -> None:
     """The measured fix (docs/results-dsc.md): with 8,000 babble steps, HER "future" k = 4
     and 1 TD3 update per step, the cpu preset's 60-episode run on InitSet-PointMediumMaze-v0
-    creates a second option and succeeds in evaluation (about 3 minutes)."""
+    creates a second option and succeeds in evaluation (75 s on an idle core, ~4 min shared)."""
     cfg = PRESETS["cpu"].replace(
         method="weighted", her_future_goals=4, updates_per_step=1.0, babble_steps=8000
     )

@@ -6,9 +6,12 @@ import doctest
 import pickle
 import re
 
+import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import sb3_initsets.common.prioritized_buffer
 import sb3_initsets.common.sum_tree
@@ -399,3 +402,150 @@ def test_buffer_errors() -> None:
 def test_docstring_examples_run(module) -> None:
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert result.attempted > 0 and result.failed == 0
+
+
+# -- found by mutation testing (python scripts/mutate.py per) ------------------------------------
+
+
+@pytest.mark.parametrize("prioritized", [False, True])
+@pytest.mark.parametrize("n_steps", [1, 3])
+def test_batch_fields_are_float32_columns_for_every_window_length(
+    n_steps: int, prioritized: bool
+) -> None:
+    # RainbowDQN builds its target from rewards + discounts * (1 - dones) * q in float32 and
+    # weights each row's loss: one column per row and float32 throughout, on both paths
+    box = spaces.Box(-1000, 1000, (2,), np.float32)
+    buffer = PrioritizedReplayBuffer(
+        16, box, spaces.Discrete(2), n_steps=n_steps, gamma=GAMMA, prioritized=prioritized
+    )
+    _fill(buffer, as_dict=False)
+    batch = buffer.sample(32, beta=0.4)
+    for field in (batch.rewards, batch.discounts, batch.dones):
+        assert field.dtype == th.float32 and tuple(field.shape) == (32, 1)
+    assert batch.weights.dtype == th.float32 and tuple(batch.weights.shape) == (32,)
+
+
+class _Box2Env(gym.Env):
+    """Only spaces: VecNormalize needs an env to wrap; the buffer test never steps it."""
+
+    observation_space = spaces.Box(-1000, 1000, (2,), np.float32)
+    action_space = spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        return np.zeros(2, dtype=np.float32), {}
+
+    def step(self, action):
+        return np.zeros(2, dtype=np.float32), 0.0, False, False, {}
+
+
+@pytest.mark.parametrize("prioritized", [False, True])
+@pytest.mark.parametrize("n_steps", [1, 3])
+def test_vecnormalize_statistics_reach_rewards_and_observations(
+    n_steps: int, prioritized: bool
+) -> None:
+    # reward scale 1 / sqrt(4) = 1/2: every n-step return (a sum of scaled rewards) halves;
+    # observations become (x - mean) / std with mean (1, 0) and std (2, 1)
+    venv = VecNormalize(
+        DummyVecEnv([_Box2Env]), training=False, clip_obs=1e6, clip_reward=1e6, epsilon=0.0
+    )
+    venv.obs_rms.mean = np.array([1.0, 0.0])
+    venv.obs_rms.var = np.array([4.0, 1.0])
+    venv.ret_rms.var = np.array(4.0)
+    box = spaces.Box(-1000, 1000, (2,), np.float32)
+    buffer = PrioritizedReplayBuffer(
+        16, box, spaces.Discrete(2), n_steps=n_steps, gamma=GAMMA, prioritized=prioritized
+    )
+    _fill(buffer, as_dict=False)
+    transitions, three_step = _episode_table()
+    np.random.seed(0)  # noqa: NPY002
+    batch = buffer.sample(256, env=venv, beta=0.4)
+    seen = set()
+    for row in range(256):
+        x = batch.observations[row].tolist()
+        t = round(2 * x[0] + 1)  # undo the normalisation of the stored obs (t, 0)
+        seen.add(t)
+        assert x == pytest.approx([(t - 1) / 2, 0.0])
+        raw, next_t = (transitions[t][0], t) if n_steps == 1 else three_step[t][::3]
+        assert batch.rewards[row, 0].item() == pytest.approx(raw / 2), t
+        assert batch.next_observations[row, 0].item() == pytest.approx((next_t + 100 - 1) / 2)
+    assert seen == set(range(9))
+
+
+def test_uniform_sampling_reaches_every_env_of_every_step() -> None:
+    # capacity 24 = 8 steps x 3 envs; 4 steps x 3 envs = 12 stored slots, each drawn with probability 1/12; the observation of
+    # a row is that of its own slot (step, env)
+    buffer = PrioritizedReplayBuffer(
+        24, spaces.Box(-10, 10, (2,), np.float32), spaces.Discrete(3), n_envs=3, prioritized=False
+    )
+    for t in range(4):
+        obs = np.array([[t, e] for e in range(3)], dtype=np.float32)
+        buffer.add(obs, obs, np.arange(3), np.zeros(3), np.zeros(3, dtype=bool), [{}] * 3)
+    np.random.seed(2)  # noqa: NPY002
+    batch = buffer.sample(1200)
+    step, env = np.divmod(batch.indices, 3)
+    np.testing.assert_array_equal(batch.observations.numpy(), np.stack([step, env], 1))
+    np.testing.assert_array_equal(batch.actions[:, 0].numpy(), env)
+    counts = np.bincount(batch.indices, minlength=12)
+    assert len(counts) == 12
+    assert chi_square(counts, np.full(12, 1 / 12)) < 31.264  # chi2.ppf(0.999, 11)
+
+
+def test_prioritized_rows_are_read_from_the_slot_their_index_names() -> None:
+    # n_envs = 3: the observation, action and n-step return of each row belong to the (step, env)
+    # slot that ``indices`` hands back to update_priorities, not to a random env of that step
+    buffer = PrioritizedReplayBuffer(
+        24, spaces.Box(-10, 10, (2,), np.float32), spaces.Discrete(3), n_envs=3, n_steps=2,
+        gamma=GAMMA,
+    )  # fmt: skip
+    for t in range(4):
+        obs = np.array([[t, e] for e in range(3)], dtype=np.float32)
+        rewards = np.array([1.0, 10.0, 100.0])
+        buffer.add(obs, obs, np.arange(3), rewards, np.zeros(3, dtype=bool), [{}] * 3)
+    buffer.update_priorities(np.arange(12), np.arange(1.0, 13.0))
+    np.random.seed(4)  # noqa: NPY002
+    batch = buffer.sample(256, beta=0.5)
+    step, env = np.divmod(batch.indices, 3)
+    np.testing.assert_array_equal(batch.observations.numpy(), np.stack([step, env], 1))
+    np.testing.assert_array_equal(batch.actions[:, 0].numpy(), env)
+    # two rewards of env e (1.5 r_e) except from the newest step 3, whose window is one reward
+    expected = np.array([1.0, 10.0, 100.0])[env] * np.where(step == 3, 1.0, 1.0 + GAMMA)
+    np.testing.assert_allclose(batch.rewards[:, 0].numpy(), expected, rtol=1e-6)
+
+
+def test_importance_weights_are_relative_to_the_smallest_priority() -> None:
+    # priorities 4, 9, 16, 25 (alpha = 1, eps ~ 0), P(i) = p_i / 54, N = 4:
+    # w_i = (N P(i))^-beta / max_j (N P(j))^-beta, computed here without the p_min shortcut
+    buffer = _small_buffer(alpha=1.0, eps=1e-12)
+    p = np.array([4.0, 9.0, 16.0, 25.0])
+    buffer.update_priorities(np.arange(4), p)
+    raw = (4 * p / p.sum()) ** -0.6
+    np.random.seed(5)  # noqa: NPY002
+    batch = buffer.sample(64, beta=0.6)
+    np.testing.assert_allclose(batch.weights.numpy(), (raw / raw.max())[batch.indices], rtol=1e-6)
+    assert set(batch.indices.tolist()) == {0, 1, 2, 3}
+
+
+def test_beta_zero_is_accepted_and_gives_unit_weights() -> None:
+    buffer = _small_buffer()
+    buffer.update_priorities(np.arange(4), np.array([1.0, 2.0, 3.0, 4.0]))
+    assert buffer.sample(16, beta=0.0).weights.tolist() == [1.0] * 16
+    with pytest.raises(ValueError, match=re.escape("beta must be in [0, 1], got -0.1")):
+        buffer.sample(4, beta=-0.1)
+
+
+def test_an_infinite_priority_is_refused_and_leaves_the_buffer_unchanged() -> None:
+    buffer = _small_buffer(alpha=0.5, eps=1e-6)
+    buffer.update_priorities(np.array([0]), np.array([3.0]))
+    with pytest.raises(ValueError, match=re.escape("Priorities must be finite, got inf")):
+        buffer.update_priorities(np.array([1, 2]), np.array([1.0, np.inf]))
+    assert buffer.max_priority == pytest.approx(3.0 + 1e-6)
+
+
+def test_priorities_given_as_a_column_are_written_per_row() -> None:
+    # a per-row loss of shape (B, 1) sets one leaf per row
+    buffer = _small_buffer(alpha=0.5, eps=1e-12)
+    buffer.update_priorities(np.array([3, 1, 0, 2]), np.array([[16.0], [4.0], [1.0], [9.0]]))
+    tree = buffer.tree
+    assert tree is not None
+    np.testing.assert_allclose(tree[np.arange(4)], [1.0, 2.0, 3.0, 4.0])
+    assert buffer.max_priority == pytest.approx(16.0)

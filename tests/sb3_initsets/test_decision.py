@@ -171,3 +171,113 @@ def test_options_added_at_run_time():
     assert L.optimism.counts.n([L.optimism.key_fn(obs[0])], [1]).tolist() == [1]
     with pytest.raises(ValueError, match=re.escape("option 2 is out of range 0..1")):
         L.record_rollout(2, obs, np.zeros(2, np.float32), np.array([0, 1, 2]), success=True)
+
+
+# -- found by mutation testing (python scripts/mutate.py decision) -------------------------------
+
+
+def test_gestation_by_successes_or_by_rollouts():
+    # option 0: 2 failed rollouts, then 1 success; option 1: nothing. Gestation 2.
+    low, both = np.zeros(2), np.array([0, 1])
+    by_successes = InitiationDecision(2, gestation=2)
+    by_rollouts = InitiationDecision(2, gestation=2, gestation_by="rollouts")
+    assert (by_successes.gestation_by, by_rollouts.gestation_by) == ("successes", "rollouts")
+    for d in (by_successes, by_rollouts):
+        d.record(0, success=False)
+        d.record(0, success=False)
+    assert by_successes.in_gestation(both).tolist() == [True, True]  # 0 successes < 2
+    assert by_rollouts.in_gestation(both).tolist() == [False, True]  # 2 rollouts
+    assert by_successes.decide(low, both).tolist() == [True, True]
+    assert by_rollouts.decide(low, both).tolist() == [False, True]
+    by_successes.record(0, 2)  # two successful rollouts at once
+    assert by_successes.in_gestation(both).tolist() == [False, True]
+    assert by_successes.rollouts.tolist() == [4, 0] and by_successes.successes.tolist() == [2, 0]
+    assert by_successes.in_gestation(np.array([1, 1, 0])).tolist() == [True, True, False]
+    with pytest.raises(ValueError, match=re.escape("option 2 is out of range 0..1")):
+        by_rollouts.in_gestation(np.array([0, 2]))
+
+
+def test_state_dict_round_trip_keeps_successes_apart_from_rollouts():
+    d = InitiationDecision(3, gestation=2)
+    d.record(0, 3, success=False)
+    d.record(0)
+    d.record(2, 2)
+    st = d.state_dict()
+    assert st["rollouts"].tolist() == [4, 0, 2] and st["successes"].tolist() == [1, 0, 2]
+    e = InitiationDecision(3, gestation=2)
+    e.load_state_dict(st)
+    assert e.rollouts.tolist() == [4, 0, 2] and e.successes.tolist() == [1, 0, 2]
+    assert e.rollouts.dtype == e.successes.dtype == np.int64
+    assert e.in_gestation(np.arange(3)).tolist() == [True, True, False]  # 1, 0, 2 successes
+    d.record(1)  # the copy is independent of the original
+    assert e.rollouts.tolist() == [4, 0, 2]
+    # a state saved before successes were counted apart: every rollout counted as a success
+    old = InitiationDecision(2)
+    old.load_state_dict({"rollouts": np.array([3, 1])})
+    assert old.successes.tolist() == [3, 1] and old.successes.dtype == np.int64
+
+
+def test_new_decisions_and_added_options_start_with_zero_integer_counts():
+    d = InitiationDecision(2, gestation=1, gestation_by="rollouts")
+    for counts in (d.rollouts, d.successes):
+        assert counts.tolist() == [0, 0] and counts.dtype == np.int64
+    d.record(0, success=False)
+    assert d.add_option() == 2
+    assert d.rollouts.tolist() == [1, 0, 0] and d.successes.tolist() == [0, 0, 0]
+    assert d.rollouts.dtype == d.successes.dtype == np.int64
+    assert d.in_gestation(np.arange(3)).tolist() == [False, True, True]
+
+
+def test_constructor_refuses_bad_counts_and_names_the_bad_setting():
+    for bad in (0, -1, True, 2.0):
+        with pytest.raises(
+            ValueError, match=re.escape(f"n_options must be a positive int, got {bad!r}")
+        ):
+            InitiationDecision(bad)
+    for bad in (-1, True, 1.5):
+        with pytest.raises(
+            ValueError, match=re.escape(f"gestation must be an int >= 0, got {bad!r}")
+        ):
+            InitiationDecision(2, gestation=bad)
+    with pytest.raises(
+        ValueError,
+        match=re.escape("gestation_by must be one of ['successes', 'rollouts'], got 'episodes'"),
+    ):
+        InitiationDecision(2, gestation_by="episodes")
+    with pytest.raises(
+        ValueError, match=re.escape("pessimistic_threshold must be in [0, 1], got 1.2")
+    ):
+        InitiationDecision(2, pessimistic_threshold=1.2)
+    with pytest.raises(ValueError, match=re.escape("threshold must be in [0, 1], got -0.1")):
+        InitiationDecision(2, threshold=-0.1)
+    # the ends are allowed: threshold 0 accepts any positive score, 1 rejects every score
+    d = InitiationDecision(1, threshold=0.0, pessimistic_threshold=1.0, gestation=0)
+    s = np.array([0.0, 0.01, 1.0])
+    assert d.decide(s, np.zeros(3, np.int64)).tolist() == [False, True, True]
+    assert d.decide(s, np.zeros(3, np.int64), pessimistic=True).tolist() == [False] * 3
+    assert InitiationDecision(np.int64(3), gestation=np.int64(0)).n_options == 3
+
+
+def test_option_ids_are_checked_against_both_ends_and_the_dtype():
+    d = InitiationDecision(2, gestation=0)
+    with pytest.raises(ValueError, match=re.escape("option 2 is out of range 0..1")):
+        d.decide(np.zeros(3), np.array([0, 1, 2]))  # exactly n_options
+    with pytest.raises(ValueError, match=re.escape("option -1 is out of range 0..1")):
+        d.decide(np.zeros(3), np.array([0, 1, -1]))
+    with pytest.raises(
+        ValueError,
+        match=re.escape("options must be an int array of shape (2,), got float64 (2,)"),
+    ):
+        d.decide(np.zeros(2), np.array([0.0, 1.0]))
+    with pytest.raises(
+        ValueError, match=re.escape("options must be an int array of shape (2,), got int64 (3,)")
+    ):
+        d.decide(np.zeros(2), np.array([0, 1, 1]))
+    assert d.decide(np.array([0.9, 0.1]), np.array([1, 0], dtype=np.uint8)).tolist() == [
+        True,
+        False,
+    ]
+    for bad in (2, -1):
+        with pytest.raises(ValueError, match=re.escape(f"option {bad} is out of range 0..1")):
+            d.record(bad)
+    assert d.rollouts.tolist() == [0, 0]

@@ -7,6 +7,8 @@ changes the trajectories.
 
 from __future__ import annotations
 
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -68,12 +70,22 @@ def expected() -> list[dict]:
     return [loop_rollout(s0, o) for s0, o in PAIRS]
 
 
-@pytest.mark.parametrize("n_envs", [7, 100])  # chunks with a short last one; one chunk
+# chunks with a short last one; a last chunk of one pair (96 = 5 * 19 + 1); one chunk; and
+# n_envs = 1, the sequential baseline (one policy call per step per rollout)
+@pytest.mark.parametrize("n_envs", [7, 19, 100, 1])
 def test_batched_rollouts_equal_a_plain_loop(n_envs: int, expected: list[dict]) -> None:
-    trajs = BatchRollouts(make, n_envs).run(PAIRS, act_batch)
+    br = BatchRollouts(make, n_envs)
+    trajs = br.run(PAIRS, act_batch)
     assert len(trajs) == len(PAIRS)
+    spaces = br.observation_space.spaces
     for (s0, o), t, e in zip(PAIRS, trajs, expected):
         assert (t.start_state, t.option) == (s0, o)
+        # the loop's own dtypes: the spaces', the action space's, float32 rewards
+        assert {k: v.dtype for k, v in t.observations.items()} == {
+            k: sp.dtype for k, sp in spaces.items()
+        }
+        assert t.actions.dtype == br.views[0].action_space.dtype == np.int64
+        assert t.rewards.dtype == np.float32
         assert (t.success, t.terminated, len(t)) == (
             e["success"],
             e["terminated"],
@@ -90,9 +102,15 @@ def test_batched_rollouts_equal_a_plain_loop(n_envs: int, expected: list[dict]) 
     assert len({len(t) for t in trajs}) > 5
 
 
-def test_start_observations_and_keys_match_the_loop(expected: list[dict]) -> None:
-    br = BatchRollouts(make, 3)
+@pytest.mark.parametrize("n_envs", [3, 1])
+def test_start_observations_and_keys_match_the_loop(n_envs: int, expected: list[dict]) -> None:
+    br = BatchRollouts(make, n_envs)
     obs = br.start_observations(PAIRS)
     for k in obs:
         np.testing.assert_array_equal(obs[k], np.stack([e["obs"][0][k] for e in expected]))
     assert br.start_keys(PAIRS) == [e["keys"][0] for e in expected]
+
+
+def test_an_empty_pool_is_refused() -> None:
+    with pytest.raises(ValueError, match=re.escape("n_envs must be >= 1, got 0")):
+        BatchRollouts(make, 0)

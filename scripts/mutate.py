@@ -81,7 +81,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     ),
     "learner": (
         "sb3_initsets/learners/learner.py",
-        [T + "test_decision.py", T + "test_optimism_settings.py"],
+        [T + "test_decision.py", T + "test_optimism_settings.py", T + "test_learner.py"],
     ),
     "buffers": ("sb3_initsets/buffers.py", [T + "test_buffers.py"]),
     "rainbow": (

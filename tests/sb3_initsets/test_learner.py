@@ -8,6 +8,7 @@ import re
 
 import numpy as np
 import pytest
+import torch
 from gymnasium import spaces
 
 from sb3_initsets.common.serialization import register
@@ -49,7 +50,9 @@ def test_record_hindsight_writes_reaching_transitions_to_the_ivf_only():
     assert L.decision.successes.tolist() == [0, 0]
     assert [(c.n_positive, c.n_negative) for c in L.classifiers] == [(0, 0), (0, 0)]
     assert L.optimism.counts.n([L.optimism.key_fn(obs[0])], [0]).tolist() == [0]
-    assert L.update()["ivf_updates"] == 3.0  # one update per recorded transition
+    L.record_hindsight(obs[2:], goal, acts[2:])  # one transition is a rollout too
+    assert ivf.size == 4 and L._pending == 4 and ivf._cumulant[3] == 1.0
+    assert L.update()["ivf_updates"] == 4.0  # one update per recorded transition
     for bad, message in [
         ((obs[:1], goal, acts[:0]), "a rollout needs at least 2 observations (s_0 and s_1), got 1"),
         ((obs, goal, acts[:2]), "actions has 2 entries, expected T = 3"),
@@ -57,7 +60,7 @@ def test_record_hindsight_writes_reaching_transitions_to_the_ivf_only():
     ]:
         with pytest.raises(ValueError, match=re.escape(message)):
             L.record_hindsight(*bad)
-    assert ivf.size == 3
+    assert ivf.size == 4
     B = _learner("binary")
     assert B.ivf is None
     B.record_hindsight(obs, goal, acts)  # a no-op without an IVF
@@ -102,6 +105,10 @@ def test_one_goal_and_one_option_are_broadcast_over_the_batch():
         L.decide(obs, goal, np.array([0, 1, 5, -1]))
     with pytest.raises(ValueError, match=re.escape("option -1 is out of range 0..1")):
         L.decide(obs, goal, np.array([0, -1, 1, 1]))
+    B = _learner("binary")  # scores alone check too (no decision behind them)
+    for bad in (2, -1):
+        with pytest.raises(ValueError, match=re.escape(f"option {bad} is out of range 0..1")):
+            B.scores(obs, goal, np.array([0, 1, bad, 1]))
     with pytest.raises(
         ValueError, match=re.escape("options must be ints of shape (4,), got float64 (4,)")
     ):
@@ -129,6 +136,12 @@ def test_update_counts_its_ivf_updates_and_averages_the_classifier_fits():
     assert again["classifier_fits"] == 2.0
     assert len(calls) > n_calls  # Equation 1's value function asks the same policy
     assert L.update(n_updates=3)["ivf_updates"] == 3.0 and L.ivf.n_updates == 11
+    assert L.update(n_updates=1)["ivf_updates"] == 1.0 and L.ivf.n_updates == 12
+    G = _learner("gvf", seed=0, ivf_kwargs={"batch_size": 2})  # no classifiers
+    G.record_rollout(0, _states(5), np.zeros(2, np.float32), np.zeros(4, int), True)
+    calls.clear()
+    G.update(policy)
+    assert calls  # the IVF's TD targets ask the given policy
     B = _learner("binary", seed=0)
     assert B.update() == {"ivf_updates": 0.0, "classifier_fits": 0.0}  # nothing to fit yet
     B.record_rollout(0, _states(3), np.zeros(2, np.float32), np.zeros(2, int), True)
@@ -148,12 +161,29 @@ def test_settings_seeds_and_the_bonus_switch():
     L = _learner("weighted", seed=7)
     assert L.decision.gestation == 5 and L.optimistic is False
     x = _states(6)
+
+    def same_net(a, b):  # before a fit predict_proba is a constant: compare the initial weights
+        pa, pb = a.net.state_dict(), b.net.state_dict()
+        return all(torch.equal(pa[k], pb[k]) for k in pa)
+
     for o, clf in enumerate(L.classifiers):  # classifier o is seeded with seed + 1 + o
-        twin = InitiationClassifier(OBS, GOAL, seed=8 + o, reweight="negatives")
-        np.testing.assert_array_equal(clf.predict_proba(x), twin.predict_proba(x))
+        assert same_net(clf, InitiationClassifier(OBS, GOAL, seed=8 + o, reweight="negatives"))
+        assert not same_net(clf, InitiationClassifier(OBS, GOAL, seed=9 + o))
     assert L.add_option() == 2
-    twin = InitiationClassifier(OBS, GOAL, seed=10, reweight="negatives")
-    np.testing.assert_array_equal(L.classifiers[2].predict_proba(x), twin.predict_proba(x))
+    assert same_net(L.classifiers[2], InitiationClassifier(OBS, GOAL, seed=10))
+    assert not same_net(L.classifiers[2], L.classifiers[1])
+    # non-default decision settings reach the decision, and survive a round trip
+    T = _learner("gvf", threshold=0.2, pessimistic_threshold=0.3, gestation_by="rollouts")
+    T2 = InitiationLearner.from_state_dict(T.state_dict())
+    for d in (T.decision, T2.decision):
+        assert (d.threshold, d.pessimistic_threshold, d.gestation_by) == (0.2, 0.3, "rollouts")
+    assert T2.updates_per_transition == 1.0
+    assert (
+        InitiationLearner.from_state_dict(
+            _learner("gvf", updates_per_transition=0.25).state_dict()
+        ).updates_per_transition
+        == 0.25
+    )
     B = _learner("binary", seed=7)
     B.add_option()
     assert [c.reweight for c in B.classifiers] == ["none"] * 3
@@ -177,13 +207,15 @@ def test_settings_seeds_and_the_bonus_switch():
 
 
 def test_optimistic_decisions_use_the_given_keys_and_pessimistic_ones_no_bonus():
-    L = _learner("gvf", seed=0, optimistic=True, gestation=0)
+    L = _learner("gvf", seed=0, optimistic=True, gestation=0, bonus_scale=0.9, threshold=0.99)
     x, g, o = _states(2), np.zeros(2), np.zeros(2, np.int64)
     base = L.scores(x, g, o)
     for _ in range(3):
         L.record_rollout(0, _states(3), np.zeros(2, np.float32), np.zeros(2, int), False, "k")
-    # "k" has N = 3: bonus 0.5 / sqrt(4) = 0.25; a fresh key gets 0.5
-    np.testing.assert_array_equal(L.decide(x, g, o, keys=["k", "new"]), base + [0.25, 0.5] > 0.5)
+    # "k" has N = 3: bonus 0.9 / sqrt(4) = 0.45; a fresh key gets 0.9
+    expected = base + [0.45, 0.9] > 0.99
+    assert (expected != (base > 0.99)).any() and not expected.all()  # bonus and keys matter
+    np.testing.assert_array_equal(L.decide(x, g, o, keys=["k", "new"]), expected)
     np.testing.assert_array_equal(
         L.decide(x, g, o, keys=["k", "new"], pessimistic=True), base > 0.75
     )
@@ -197,12 +229,14 @@ def test_record_rollout_keys_termination_and_successes():
     L.record_rollout(0, obs, goal, a, False, ["s0", "s1", "s2", "s3"], terminated=True)
     L.record_rollout(1, obs, goal, a, True, "one-key")
     L.record_rollout(1, obs, goal, a, True, terminated=False)  # a success cut by the horizon
+    L.record_rollout(1, obs, goal, a, False, "abcd")  # one key, as long as the rollout
+    assert L.optimism.counts.n(["abcd", "a"], [1, 1]).tolist() == [1, 0]
     n = L.optimism.counts.n
     assert n(["s0", "s1", "one-key"], [0, 0, 1]).tolist() == [1, 0, 1]
     assert n([L.optimism.key_fn(obs[0])], [1]).tolist() == [1]
     assert L.ivf._cumulant[:9].tolist() == [0, 0, 0, 0, 0, 1, 0, 0, 1]
     assert L.ivf._done[:9].tolist() == [0, 0, 1, 0, 0, 1, 0, 0, 0]  # default: done = success
-    assert L.decision.successes.tolist() == [0, 2] and L.decision.rollouts.tolist() == [1, 2]
+    assert L.decision.successes.tolist() == [0, 2] and L.decision.rollouts.tolist() == [1, 3]
     with pytest.raises(
         ValueError,
         match=re.escape("a rollout needs at least 2 observations (s_0 and s_1), got 1"),

@@ -11,7 +11,7 @@ import pytest
 import torch
 from gymnasium import spaces
 
-from sb3_initsets.common.serialization import register
+from sb3_initsets.common.serialization import FormatError, register, save
 from sb3_initsets.learners.classifiers import InitiationClassifier
 from sb3_initsets.learners.learner import InitiationLearner
 from sb3_initsets.learners.networks import SINGLE
@@ -277,3 +277,18 @@ def test_saved_settings_and_a_registered_key_fn_survive_a_round_trip(tmp_path):
     U = _learner("gvf", key_fn=lambda s: 0)
     with pytest.raises(Exception, match=re.escape("cannot be saved: register it first with")):
         U.state_dict()
+
+
+def test_unseeded_options_default_keys_and_a_file_of_another_kind(tmp_path):
+    B = _learner("binary")  # seed None: the added classifier is unseeded too
+    assert B.add_option() == 2 and len(B.classifiers) == 3
+    L = _learner("gvf", seed=0, optimistic=True, gestation=0, bonus_scale=0.9, threshold=0.99)
+    x = _states(2)
+    L.record_rollout(0, np.stack([x[0], x[1]]), np.zeros(2, np.float32), [0], False)
+    default = [L.optimism.key_fn(s) for s in x]  # key_fn(obs[i]) when no keys are given
+    np.testing.assert_array_equal(
+        L.decide(x, np.zeros(2), 0), L.decide(x, np.zeros(2), 0, keys=default)
+    )
+    save(tmp_path / "other.pt", {"format": "sb3_initsets.InitiationLearner/1"}, kind="other")
+    with pytest.raises(FormatError, match="holds a other, not a sb3_initsets.InitiationLearner"):
+        InitiationLearner.load(tmp_path / "other.pt")

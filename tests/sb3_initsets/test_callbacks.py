@@ -331,3 +331,26 @@ def test_a_seeded_model_gives_the_same_ivf(tmp_path):
     assert n > 20  # the replay was sampled many times
     assert all(th.equal(x, y) for x, y in zip(a, b))
     assert not all(th.equal(x, y) for x, y in zip(a, c))
+
+
+def test_classifier_callback_saves_and_resumes_its_classifiers(tmp_path):
+    path = tmp_path / "run" / "clf.pt"
+    env = gym.make("InitSet-FourRooms-Symbolic-v0", horizon=8, sampler="uniform")  # successes
+    model = _model(DQN, env, tmp_path)
+    cb = InitiationClassifierCallback(weighted=False, refit_every=3, save_path=path)
+    model.learn(800, callback=cb)
+    assert path.exists() and cb.n_rollouts > 10 and any(c.n_fits for c in cb.classifiers)
+    obs = model.replay_buffer.observations
+    batch = {k: obs[k][:30, 0] for k in ("observation", "achieved_goal", "desired_goal")}
+    options = np.arange(30) % 4
+    before = cb.predict_proba(batch, options)
+    # a new callback on the same path resumes: same classifiers (exact), same rollout count
+    again = InitiationClassifierCallback(weighted=False, refit_every=3, save_path=path)
+    again.init_callback(DQN("MultiInputPolicy", env, seed=1))
+    np.testing.assert_array_equal(again.predict_proba(batch, options), before)
+    assert again.n_rollouts == cb.n_rollouts
+    assert [c.n_fits for c in again.classifiers] == [c.n_fits for c in cb.classifiers]
+    # resume=False starts over: fresh, unfitted classifiers
+    fresh = InitiationClassifierCallback(weighted=False, save_path=path, resume=False)
+    fresh.init_callback(DQN("MultiInputPolicy", env, seed=1))
+    assert fresh.n_rollouts == 0 and not any(c.n_fits for c in fresh.classifiers)

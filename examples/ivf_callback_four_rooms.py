@@ -38,14 +38,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import gymnasium as gym
-import numpy as np
 from stable_baselines3 import DQN, HerReplayBuffer
 
 import gym_options  # noqa: F401  (registers InitSet-*)
 from sb3_initsets import IVFCallback
-from sb3_initsets.evaluation import start_state_success, start_state_values, success_auc
+from sb3_initsets.evaluation import start_state_success, start_state_values
 
-from _common import print_ivf_table, print_timed, run_from_command_line, start
+from _common import ivf_scores, print_ivf_table, print_timed, run_from_command_line, start
 
 
 @dataclass
@@ -89,13 +88,7 @@ def main(cfg: Config) -> dict[str, float]:
     names = env.unwrapped.option_names
     mae = print_ivf_table(names, success, values, width=14, by_outcome=True)
     print_timed(f"{cfg.steps} steps, {ivf.ivf.n_updates} IVF updates", t0)
-    auc = success_auc(values, success)
-    return {
-        "mae": mae,
-        "success": float(success.mean()),
-        "value": float(np.mean(values)),
-        "auc": auc,
-    }
+    return ivf_scores(success, values, mae)
 
 
 if __name__ == "__main__":

@@ -73,6 +73,16 @@ def print_ivf_table(
     return mae
 
 
+def ivf_scores(success: np.ndarray, values: np.ndarray, mae: float) -> dict[str, Any]:
+    """What the IVF examples return: the MAE, mean success, mean value and the AUC of V."""
+    return {
+        "mae": mae,
+        "success": float(success.mean()),
+        "value": float(np.mean(values)),
+        "auc": success_auc(values, success),
+    }
+
+
 def print_timed(text: str, t0: float) -> None:
     """Print ``text`` and the whole seconds since ``t0`` (the run's last line)."""
     print(f"{text}, {time.perf_counter() - t0:.0f} s")

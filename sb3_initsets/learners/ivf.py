@@ -34,6 +34,7 @@ import torch
 import torch.nn.functional as F
 from gymnasium import spaces
 
+from sb3_initsets.common.fused_adam import FusedAdamStep
 from sb3_initsets.common.serialization import load, save
 from sb3_initsets.common.sum_tree import SumTree
 from sb3_initsets.learners.networks import SINGLE, GoalValueNet, as_obs_dict, obs_keys
@@ -192,6 +193,7 @@ class IVF:
         self._online_params = list(self.online.parameters())
         self._target_params = list(self.target.parameters())
         self.optimizer = _adam(self._online_params, learning_rate)
+        self._adam_step: FusedAdamStep | None = None  # built on first use, for self.optimizer
         self._alloc_replay()
 
     # -- replay --------------------------------------------------------------------------
@@ -451,9 +453,12 @@ class IVF:
         loss = losses[0].mean()  # = sum(...): 0 + x is x
         for per in losses[1:]:
             loss = loss + per.mean()
-        self.optimizer.zero_grad(set_to_none=True)
+        for p in self._online_params:  # zero_grad(set_to_none=True) without its bookkeeping
+            p.grad = None
         loss.backward()
-        self.optimizer.step()
+        if self._adam_step is None or self._adam_step.optimizer is not self.optimizer:
+            self._adam_step = FusedAdamStep(self.optimizer)
+        self._adam_step.step()
         with torch.no_grad():
             torch._foreach_lerp_(self._target_params, self._online_params, self.tau)
             if v is None:

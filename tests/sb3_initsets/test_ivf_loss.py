@@ -203,3 +203,42 @@ def test_continuous_value_is_the_min_of_the_twin_critics_at_the_policy_action():
         torch.minimum(t1, t2).numpy(),
         rtol=1e-6,
     )
+
+
+def test_several_updates_are_successive_adam_steps_with_a_soft_target():
+    # update(3) against a hand loop over the same three minibatches: each step's gradient is
+    # of its own minibatch alone (gradients cleared in between), Adam applies it, and the
+    # target follows the online network by tau after every step
+    tau, lr = 0.3, 1e-2
+    ivf = IVF(
+        spaces.Box(0, 1, (3,)),
+        spaces.Box(0, 1, (2,)),
+        spaces.Discrete(3),
+        gamma=0.9,
+        batch_size=B,
+        buffer_size=N,
+        net_arch=(8,),
+        tau=tau,
+        learning_rate=lr,
+        loss="bce",
+        seed=5,
+    )
+    batch = _data(4)
+    ivf.add(*batch)
+    online, target = copy.deepcopy(ivf.online), copy.deepcopy(ivf.target)
+    opt = torch.optim.Adam(online.parameters(), lr=lr)
+    idx_all = copy.deepcopy(ivf.rng).integers(0, N, 3 * B)
+    for u in range(3):
+        loss = _discrete_loss(
+            online, target, batch, idx_all[u * B : (u + 1) * B], np.ones(B, np.float32), 0.9, "bce"
+        )
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        with torch.no_grad():
+            for pt, po in zip(target.parameters(), online.parameters()):
+                pt.lerp_(po, tau)
+    ivf.update(3)
+    assert _close(list(ivf.online.parameters()), list(online.parameters()))
+    assert _close(list(ivf.target.parameters()), list(target.parameters()))
+    assert ivf.n_updates == 3

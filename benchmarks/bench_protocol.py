@@ -62,13 +62,15 @@ def bench_updates(steps: int, repeats: int) -> dict[str, float]:
     return {a: steps / best[a] for a in policies}
 
 
-def bench_sweep(stride: int) -> float:
+def bench_sweep(stride: int) -> tuple[float, float]:
+    """(wall s, CPU s of this process) of one sweep; on a shared machine the CPU time is the
+    figure a quiet machine's wall time approaches (the sweep runs in this one process)."""
     cfg = AccuracyConfig(
         method="weighted", episodes=1, start_state_stride=stride, checkpoint_every=0
     )
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     run_accuracy(cfg, None, progress=False)
-    return time.perf_counter() - t
+    return time.perf_counter() - t, time.process_time() - c
 
 
 def main() -> None:
@@ -85,9 +87,10 @@ def main() -> None:
     )
     print(f"ratio RainbowDQN / DQN: {rates['rainbow'] / rates['dqn']:.2f}")
     if not args.skip_sweep:
-        dt = bench_sweep(args.sweep_stride)
+        dt, cpu = bench_sweep(args.sweep_stride)
         print(
-            f"one sweep (weighted, RainbowDQN, start-state stride {args.sweep_stride}): {dt:.1f} s"
+            f"one sweep (weighted, RainbowDQN, start-state stride {args.sweep_stride}): "
+            f"{dt:.1f} s wall, {cpu:.1f} s CPU"
         )
 
 

@@ -37,8 +37,21 @@ def _one(method: str, seed: int, out: str, preset: str, overrides: dict) -> str:
 
 
 def _finished(d: Path, episodes: int) -> bool:
+    """Done, with every metric the summary reads (a run finished by an older version is
+    reopened from its last checkpoint, which runs no sweep and rewrites its metrics)."""
     f = d / "metrics.json"
-    return f.exists() and json.loads(f.read_text())["episodes_done"] >= episodes
+    if not f.exists():
+        return False
+    j = json.loads(f.read_text())
+    return j["episodes_done"] >= episodes and "overall_balanced_accuracy" in j
+
+
+def _per_seed(runs: list[dict], n_ep: int, key: str) -> np.ndarray:
+    """``[seed, sweep]`` of an overall metric (NaN where it was undefined or is missing)."""
+    return np.array(
+        [[np.nan if v is None else v for v in j.get(key, [None] * n_ep)[:n_ep]] for j in runs],
+        dtype=float,
+    )
 
 
 def bootstrap_ci(x: np.ndarray, n: int = 10_000, seed: int = 0) -> tuple[float, float]:
@@ -52,22 +65,25 @@ def bootstrap_ci(x: np.ndarray, n: int = 10_000, seed: int = 0) -> tuple[float, 
 def summarise(out: Path, methods: list[str], seeds: list[int]) -> dict:
     rows, curves = {}, {}
     for m in methods:
-        acc, size, pred = [], [], []
+        runs = []
         for s in seeds:
             f = out / f"{m}-seed{s}" / "metrics.json"
-            if not f.exists():
-                continue
-            j = json.loads(f.read_text())
-            acc.append(j["overall_accuracy"])
-            size.append(j["overall_true_size"])
-            pred.append([float(np.mean(p)) for p in j["predicted_size"]])
-        if not acc:
+            if f.exists():
+                runs.append(json.loads(f.read_text()))
+        if not runs:
             continue
-        n_ep = min(map(len, acc))
-        A = np.array([a[:n_ep] for a in acc])
-        S = np.array([a[:n_ep] for a in size])
-        P = np.array([a[:n_ep] for a in pred])
-        curves[m] = (A, S)
+        n_ep = min(len(j["overall_accuracy"]) for j in runs)
+
+        A, S = _per_seed(runs, n_ep, "overall_accuracy"), _per_seed(runs, n_ep, "overall_true_size")
+        P, BA = (
+            _per_seed(runs, n_ep, "overall_predicted_size"),
+            _per_seed(runs, n_ep, "overall_balanced_accuracy"),
+        )
+        R, SP = (
+            _per_seed(runs, n_ep, "overall_recall"),
+            _per_seed(runs, n_ep, "overall_specificity"),
+        )
+        curves[m] = (A, BA, S)
         rows[m] = {
             "seeds": len(A),
             "episodes": n_ep,
@@ -76,36 +92,44 @@ def summarise(out: Path, methods: list[str], seeds: list[int]) -> dict:
             "true_size": float(S[:, -1].mean()),
             "true_size_ci": bootstrap_ci(S[:, -1]),
             "predicted_size": float(P[:, -1].mean()),
+            # what saying "no" everywhere would score on this run's own outcomes
+            "no_everywhere_accuracy": float(1 - S[:, -1].mean()),
+            "balanced_accuracy": float(BA[:, -1].mean()),
+            "balanced_accuracy_ci": bootstrap_ci(BA[:, -1]),
+            "recall": float(R[:, -1].mean()),
+            "recall_ci": bootstrap_ci(R[:, -1]),
+            "specificity": float(SP[:, -1].mean()),
+            "specificity_ci": bootstrap_ci(SP[:, -1]),
             "accuracy_mean_over_sweeps": float(A.mean()),
             "accuracy_mean_over_sweeps_ci": bootstrap_ci(A.mean(axis=1)),
             "per_seed_accuracy": A[:, -1].round(4).tolist(),
             "per_seed_true_size": S[:, -1].round(4).tolist(),
+            "per_seed_balanced_accuracy": BA[:, -1].round(4).tolist(),
             "true_size_curve": S.mean(axis=0).round(4).tolist(),
         }
     (out / "summary.json").write_text(json.dumps(rows, indent=1))
     with open(out / "summary.csv", "w") as f:
-        f.write("method,seeds,episodes,accuracy,acc_lo,acc_hi,true_size,size_lo,size_hi\n")
+        cols = ("accuracy", "true_size", "balanced_accuracy", "recall", "specificity")
+        f.write("method,seeds,episodes," + ",".join(f"{c},{c}_lo,{c}_hi" for c in cols) + "\n")
         for m, r in rows.items():
-            f.write(
-                f"{m},{r['seeds']},{r['episodes']},{r['accuracy']:.4f},{r['accuracy_ci'][0]:.4f},"
-                f"{r['accuracy_ci'][1]:.4f},{r['true_size']:.4f},{r['true_size_ci'][0]:.4f},"
-                f"{r['true_size_ci'][1]:.4f}\n"
-            )
+            vals = ",".join(f"{r[c]:.4f},{r[c + '_ci'][0]:.4f},{r[c + '_ci'][1]:.4f}" for c in cols)
+            f.write(f"{m},{r['seeds']},{r['episodes']},{vals}\n")
     try:
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-        for m, (A, S) in curves.items():
-            x = np.arange(A.shape[1])
-            for ax, Z in zip(axes, (A, S)):
+        fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+        for m, Zs in curves.items():
+            x = np.arange(Zs[0].shape[1])
+            for ax, Z in zip(axes, Zs):
                 lo_hi = np.array([bootstrap_ci(Z[:, t]) for t in x])
                 (line,) = ax.plot(x, Z.mean(axis=0), label=m)
                 ax.fill_between(x, lo_hi[:, 0], lo_hi[:, 1], alpha=0.15, color=line.get_color())
         axes[0].set_title("initiation accuracy (all options)")
-        axes[1].set_title("true initiation-set size (all options)")
+        axes[1].set_title("balanced accuracy (mean of recall and specificity)")
+        axes[2].set_title("true initiation-set size (all options)")
         for ax in axes:
             ax.set_xlabel("sweep")
         axes[0].legend(fontsize=7)
@@ -152,7 +176,8 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{m:20s} n={r['seeds']} acc {r['accuracy']:.3f} [{r['accuracy_ci'][0]:.3f}, "
             f"{r['accuracy_ci'][1]:.3f}]  size {r['true_size']:.3f} [{r['true_size_ci'][0]:.3f}, "
-            f"{r['true_size_ci'][1]:.3f}]"
+            f"{r['true_size_ci'][1]:.3f}]  balanced {r['balanced_accuracy']:.3f} "
+            f"[{r['balanced_accuracy_ci'][0]:.3f}, {r['balanced_accuracy_ci'][1]:.3f}]"
         )
     return 0
 

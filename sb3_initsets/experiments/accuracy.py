@@ -372,10 +372,38 @@ class AccuracyResult:
     def overall_true_size(self) -> np.ndarray:
         return self._mean(self.Y, (1, 2))
 
+    @property
+    def overall_predicted_size(self) -> np.ndarray:
+        return self._mean(self.X, (1, 2))
+
+    def _rate(self, hit: np.ndarray, given: np.ndarray) -> np.ndarray:
+        """Per episode, the fraction of the scored pairs with ``given`` that have ``hit``
+        (NaN where no scored pair has ``given``)."""
+        v = np.broadcast_to(self.valid, given.shape)
+        n = (given & v).sum(axis=(1, 2))
+        k = (hit & given & v).sum(axis=(1, 2))
+        return np.where(n > 0, k / np.maximum(n, 1), np.nan)
+
+    @property
+    def overall_recall(self) -> np.ndarray:
+        """Per episode, P(X = 1 | Y = 1): the share of the true initiation set predicted."""
+        return self._rate(self.X, self.Y)
+
+    @property
+    def overall_specificity(self) -> np.ndarray:
+        """Per episode, P(X = 0 | Y = 0): the share of failing pairs predicted as such."""
+        return self._rate(~self.X, ~self.Y)
+
+    @property
+    def overall_balanced_accuracy(self) -> np.ndarray:
+        """Per episode, the mean of recall and specificity: accuracy that a learner saying
+        "no" everywhere cannot raise by the true set being small (it scores 0.5)."""
+        return (self.overall_recall + self.overall_specificity) / 2
+
     def rows(self) -> list[dict[str, Any]]:
         rows = []
         acc, ts, ps = self.accuracy, self.true_size, self.predicted_size
-        oa, ot, op = self.overall_accuracy, self.overall_true_size, self._mean(self.X, (1, 2))
+        oa, ot, op = self.overall_accuracy, self.overall_true_size, self.overall_predicted_size
         for ep in range(len(self.X)):
             for o, name in enumerate([*self.option_names, "all"]):
                 all_ = name == "all"
@@ -633,6 +661,10 @@ def _progress(it, enabled: bool, desc: str):
     return tqdm(it, desc=desc, unit="episode", initial=it.start, total=it.stop)
 
 
+def _nan_to_none(a: np.ndarray) -> list[float | None]:
+    return [None if np.isnan(v) else float(v) for v in a]
+
+
 def _write_metrics(run: RunDir, result: AccuracyResult) -> None:
     """metrics.csv and metrics.json, each replaced atomically."""
     rows = result.rows()
@@ -650,6 +682,11 @@ def _write_metrics(run: RunDir, result: AccuracyResult) -> None:
         "predicted_size": result.predicted_size.tolist(),
         "overall_accuracy": result.overall_accuracy.tolist(),
         "overall_true_size": result.overall_true_size.tolist(),
+        "overall_predicted_size": result.overall_predicted_size.tolist(),
+        # NaN (no positives or no negatives that episode) is written as null
+        "overall_recall": _nan_to_none(result.overall_recall),
+        "overall_specificity": _nan_to_none(result.overall_specificity),
+        "overall_balanced_accuracy": _nan_to_none(result.overall_balanced_accuracy),
         "scored_pairs": int(result.valid.sum()),
         "train": result.train,
     }

@@ -344,3 +344,27 @@ def test_cpu_rainbow_preset_is_rainbow_without_noise_exploring_by_epsilon() -> N
     probe = EpsilonProbe()
     run_accuracy(cfg, None, progress=False, learner=probe)
     assert probe.epsilons == pytest.approx([1.0, 1.0 + (0.05 - 1.0) / 5])  # cpu's schedule
+
+
+def test_recall_specificity_and_balanced_accuracy_count_the_scored_pairs() -> None:
+    from sb3_initsets.experiments.accuracy import AccuracyResult
+
+    # one episode, 4 start states x 2 options; pair (3, 1) is not scored (its X, Y must not count)
+    X = np.array([[[1, 0], [1, 1], [0, 0], [0, 1]]], dtype=bool)
+    Y = np.array([[[1, 0], [0, 1], [1, 0], [0, 1]]], dtype=bool)
+    valid = np.ones((4, 2), dtype=bool)
+    valid[3, 1] = False
+    r = AccuracyResult(AccuracyConfig(), ["a", "b"], X, Y, valid=valid)
+    # scored: TP (0,0) (1,1); FP (1,0); FN (2,0); TN (0,1) (2,1) (3,0) -> 7 pairs
+    assert r.overall_accuracy[0] == pytest.approx(5 / 7)
+    assert r.overall_predicted_size[0] == pytest.approx(3 / 7)
+    assert r.overall_recall[0] == pytest.approx(2 / 3)
+    assert r.overall_specificity[0] == pytest.approx(3 / 4)
+    assert r.overall_balanced_accuracy[0] == pytest.approx((2 / 3 + 3 / 4) / 2)
+    # a learner that says "no" everywhere: accuracy = 1 - true size, balanced accuracy 0.5
+    no = AccuracyResult(AccuracyConfig(), ["a", "b"], np.zeros_like(X), Y, valid=valid)
+    assert no.overall_accuracy[0] == pytest.approx(4 / 7)
+    assert no.overall_balanced_accuracy[0] == pytest.approx(0.5)
+    # no positive among the scored pairs: recall undefined (NaN), not 0 or 1
+    none = AccuracyResult(AccuracyConfig(), ["a", "b"], X, np.zeros_like(Y), valid=valid)
+    assert np.isnan(none.overall_recall[0]) and none.overall_specificity[0] == pytest.approx(4 / 7)

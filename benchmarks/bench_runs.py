@@ -35,15 +35,19 @@ import numpy as np
 from sb3_initsets.experiments import accuracy as A
 env, episodes, kw = sys.argv[1], int(sys.argv[2]), json.loads(sys.argv[3])
 stamps, cpu_stamps, ck, ck_cpu = [], [], [], []
-write_metrics, checkpoint = A._write_metrics, A._checkpoint
+def _name(*candidates):  # the function's name in this tree (renamed when the module split)
+    return next(c for c in candidates if hasattr(A, c))
+metrics_fn, checkpoint_fn = _name("write_metrics", "_write_metrics"), _name("write_checkpoint", "_checkpoint")
+write_metrics, checkpoint = getattr(A, metrics_fn), getattr(A, checkpoint_fn)
 def timed_metrics(*a, **k):
     stamps.append(time.perf_counter()); cpu_stamps.append(time.process_time())
     return write_metrics(*a, **k)
 def timed_checkpoint(*a, **k):
     t, c = time.perf_counter(), time.process_time(); r = checkpoint(*a, **k)
     ck.append(time.perf_counter() - t); ck_cpu.append(time.process_time() - c); return r
-A._write_metrics, A._checkpoint = timed_metrics, timed_checkpoint
-resume_fn = "_resume" if hasattr(A, "_resume") else "_maybe_resume"
+setattr(A, metrics_fn, timed_metrics)
+setattr(A, checkpoint_fn, timed_checkpoint)
+resume_fn = _name("resume_run", "_resume", "_maybe_resume")
 resume_t = []
 real_resume = getattr(A, resume_fn)
 def timed_resume(*a, **k):

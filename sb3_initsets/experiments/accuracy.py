@@ -12,13 +12,10 @@ forward per step for all of them.
 
 from __future__ import annotations
 
-import csv
-import io
-import json
 import os
 import random
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -29,7 +26,18 @@ import torch as th
 import gym_options  # noqa: F401  (registers the envs)
 from gym_options.domain import find_domain
 from gym_options.errors import suggest
-from sb3_initsets.common.rundir import RunDir, RunMismatchError
+from sb3_initsets.experiments.accuracy_checkpoint import (
+    open_run,
+    resume_run,
+    write_checkpoint,
+)
+from sb3_initsets.experiments.accuracy_checks import (
+    check_domain,
+    check_env_id,
+    fit_n_envs,
+    rss_bytes,
+)
+from sb3_initsets.experiments.accuracy_result import AccuracyResult, write_metrics
 from sb3_initsets.experiments.policy import GoalPolicy
 from sb3_initsets.experiments.rollouts import BatchRollouts, Trajectory
 from sb3_initsets.experiments.tblog import decision_scalars, open_tensorboard
@@ -322,113 +330,6 @@ def make_learner(cfg: AccuracyConfig, view: gym.Env) -> InitiationLearnerLike:
     )
 
 
-@dataclass
-class AccuracyResult:
-    """Per-episode decisions X and outcomes Y, both ``[episode, s0, option]`` bool arrays.
-
-    ``valid[s0, option]`` is False for pairs whose start state already satisfies the option's
-    termination: they are not rolled out and not scored (X = Y = False there).
-    """
-
-    config: AccuracyConfig
-    option_names: list[str]
-    X: np.ndarray
-    Y: np.ndarray
-    out_dir: Path | None = None
-    valid: np.ndarray | None = None
-    train: list[dict[str, float]] = field(default_factory=list)
-    """Per-episode training statistics (policy updates, transitions appended, losses, IVF)."""
-    checkpoint_bytes: int | None = None
-    """Size of the last checkpoint this call wrote (None: none written)."""
-    checkpoint_seconds: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.valid is None:
-            self.valid = np.ones(self.X.shape[1:], dtype=bool)
-
-    def _mean(self, A: np.ndarray, axis: Any) -> np.ndarray:
-        v = np.broadcast_to(self.valid, A.shape)
-        return (A & v).sum(axis=axis) / np.maximum(v.sum(axis=axis), 1)
-
-    @property
-    def accuracy(self) -> np.ndarray:
-        """``[episode, option]`` agreement of X and Y over the scored pairs of S0."""
-        return self._mean(self.X == self.Y, 1)
-
-    @property
-    def true_size(self) -> np.ndarray:
-        """``[episode, option]`` fraction of (scored) S0 from which the option succeeded."""
-        return self._mean(self.Y, 1)
-
-    @property
-    def predicted_size(self) -> np.ndarray:
-        return self._mean(self.X, 1)
-
-    @property
-    def overall_accuracy(self) -> np.ndarray:
-        return self._mean(self.X == self.Y, (1, 2))
-
-    @property
-    def overall_true_size(self) -> np.ndarray:
-        return self._mean(self.Y, (1, 2))
-
-    @property
-    def overall_predicted_size(self) -> np.ndarray:
-        return self._mean(self.X, (1, 2))
-
-    def _rate(self, hit: np.ndarray, given: np.ndarray) -> np.ndarray:
-        """Per episode, the fraction of the scored pairs with ``given`` that have ``hit``
-        (NaN where no scored pair has ``given``)."""
-        v = np.broadcast_to(self.valid, given.shape)
-        n = (given & v).sum(axis=(1, 2))
-        k = (hit & given & v).sum(axis=(1, 2))
-        return np.where(n > 0, k / np.maximum(n, 1), np.nan)
-
-    @property
-    def overall_recall(self) -> np.ndarray:
-        """Per episode, P(X = 1 | Y = 1): the share of the true initiation set predicted."""
-        return self._rate(self.X, self.Y)
-
-    @property
-    def overall_specificity(self) -> np.ndarray:
-        """Per episode, P(X = 0 | Y = 0): the share of failing pairs predicted as such."""
-        return self._rate(~self.X, ~self.Y)
-
-    @property
-    def overall_balanced_accuracy(self) -> np.ndarray:
-        """Per episode, the mean of recall and specificity: accuracy that a learner saying
-        "no" everywhere cannot raise by the true set being small (it scores 0.5)."""
-        return (self.overall_recall + self.overall_specificity) / 2
-
-    def rows(self) -> list[dict[str, Any]]:
-        rows = []
-        acc, ts, ps = self.accuracy, self.true_size, self.predicted_size
-        oa, ot, op = self.overall_accuracy, self.overall_true_size, self.overall_predicted_size
-        for ep in range(len(self.X)):
-            for o, name in enumerate([*self.option_names, "all"]):
-                all_ = name == "all"
-                rows.append(
-                    {
-                        "episode": ep,
-                        "option": name,
-                        "accuracy": float(oa[ep] if all_ else acc[ep, o]),
-                        "true_size": float(ot[ep] if all_ else ts[ep, o]),
-                        "predicted_size": float(op[ep] if all_ else ps[ep, o]),
-                    }
-                )
-        return rows
-
-    def table(self) -> str:
-        """The last episode's accuracy and true size per option."""
-        last = [r for r in self.rows() if r["episode"] == len(self.X) - 1]
-        lines = [f"{'option':14s} {'accuracy':>9s} {'true size':>10s} {'predicted':>10s}"]
-        lines += [
-            f"{r['option']:14s} {r['accuracy']:9.3f} {r['true_size']:10.3f} {r['predicted_size']:10.3f}"
-            for r in last
-        ]
-        return "\n".join(lines)
-
-
 def _epsilon(cfg: AccuracyConfig, ep: int) -> float:
     if cfg.epsilon_decay_episodes <= 0:
         return cfg.epsilon_end
@@ -493,11 +394,11 @@ def run_accuracy(
     if policy_act is None:
         check_env_id(cfg.env_id)
     out = Path(out_dir) if out_dir is not None else None
-    run = _open_run(cfg, out, resume) if out is not None else None
+    run = open_run(cfg, out, resume) if out is not None else None
     make_domain = lambda: find_domain(gym.make(cfg.env_id, **cfg.env_kwargs))  # noqa: E731
-    before = _rss_bytes()
+    before = rss_bytes()
     probe = gym_options.OptionExecution(make_domain())
-    env_bytes = max(_rss_bytes() - before, 1 << 20)
+    env_bytes = max(rss_bytes() - before, 1 << 20)
     domain = probe.domain
     check_domain(cfg, probe, needs_policy=policy_act is None)
     n0, n_opt = len(domain.start_states), len(domain.options)
@@ -541,7 +442,7 @@ def run_accuracy(
                 "so it cannot be checkpointed: give it those, or set checkpoint_every=0"
             )
         if run.resume_step() is not None:
-            start_ep, history = _resume(run, X, Y, learner, policy)
+            start_ep, history = resume_run(run, X, Y, learner, policy)
         run.write_config()
 
     start_obs = rollouts.start_observations(pairs)
@@ -623,9 +524,9 @@ def run_accuracy(
             record_episode_videos(cfg.env_id, cfg.env_kwargs, act, pairs, y, d)
         if run is not None:
             if checkpointing and ((ep + 1) % cfg.checkpoint_every == 0 or ep + 1 == cfg.episodes):
-                _checkpoint(run, ep, X, Y, learner, policy, history)
+                write_checkpoint(run, ep, X, Y, learner, policy, history)
                 stats["checkpoint_mb"] = (run.last_size or 0) / 1e6
-            _write_metrics(
+            write_metrics(
                 run,
                 AccuracyResult(
                     cfg, domain.option_names, X[: ep + 1], Y[: ep + 1], valid=valid, train=history
@@ -641,7 +542,7 @@ def run_accuracy(
     result = AccuracyResult(cfg, domain.option_names, X, Y, out, valid=valid, train=history)
     if run is not None:
         result.checkpoint_bytes, result.checkpoint_seconds = run.last_size, run.last_write_s
-        _write_metrics(run, result)
+        write_metrics(run, result)
         try:
             from sb3_initsets.experiments.plots import plot_run
 
@@ -659,210 +560,3 @@ def _progress(it, enabled: bool, desc: str):
     except ImportError:
         return it
     return tqdm(it, desc=desc, unit="episode", initial=it.start, total=it.stop)
-
-
-def _nan_to_none(a: np.ndarray) -> list[float | None]:
-    return [None if np.isnan(v) else float(v) for v in a]
-
-
-def _write_metrics(run: RunDir, result: AccuracyResult) -> None:
-    """metrics.csv and metrics.json, each replaced atomically."""
-    rows = result.rows()
-    buf = io.StringIO(newline="")
-    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
-    w.writeheader()
-    w.writerows(rows)
-    run.write_text("metrics.csv", buf.getvalue())
-    summary = {
-        "config": asdict(result.config),
-        "options": result.option_names,
-        "episodes_done": len(result.X),
-        "accuracy": result.accuracy.tolist(),
-        "true_size": result.true_size.tolist(),
-        "predicted_size": result.predicted_size.tolist(),
-        "overall_accuracy": result.overall_accuracy.tolist(),
-        "overall_true_size": result.overall_true_size.tolist(),
-        "overall_predicted_size": result.overall_predicted_size.tolist(),
-        # NaN (no positives or no negatives that episode) is written as null
-        "overall_recall": _nan_to_none(result.overall_recall),
-        "overall_specificity": _nan_to_none(result.overall_specificity),
-        "overall_balanced_accuracy": _nan_to_none(result.overall_balanced_accuracy),
-        "scored_pairs": int(result.valid.sum()),
-        "train": result.train,
-    }
-    run.write_json("metrics.json", summary)
-
-
-# -- validation, checkpoints and resumption ------------------------------------------------
-CONTINUOUS_HINT = (
-    "continuous-action domains (InitSet-Door-v0, InitSet-Lever-v0, InitSet-Slide-v0, "
-    "InitSet-AntMediumMaze-v0) are run by the manipulation experiment (docs/manipulation.md)"
-)
-
-# settings that may change when a run is continued: they do not change its results (n_envs
-# does: decisions and policy updates happen per chunk of n_envs rollouts)
-RESUMABLE_CHANGES = ("episodes", "checkpoint_every", "torch_threads")
-
-
-# entry-point modules of domains with continuous actions: refused from the registry alone
-# (building one robosuite env takes seconds); other domains are checked on one instance
-_CONTINUOUS_MODULES = (
-    "gym_options.domains.manipulation",
-    "gym_options.domains.ant_maze",
-    "gym_options.domains.point_maze",
-)
-
-
-def check_env_id(env_id: str) -> None:
-    """Refuse an env id this experiment cannot run, from its registry entry (no env is built).
-
-    Raises:
-        ValueError: unknown id. TypeError: a known continuous-action domain.
-    """
-    if env_id not in gym.registry:
-        raise ValueError(f"Unknown env id {env_id!r}.{suggest(env_id, list(gym.registry))}")
-    ep = gym.registry[env_id].entry_point
-    if isinstance(ep, str) and ep.startswith("gym_options.registration:"):
-        from gym_options import registration  # a ViewCreator names its domain's module
-
-        ep = getattr(getattr(registration, ep.split(":")[1], None), "domain_entry_point", ep)
-    module = ep.split(":")[0] if isinstance(ep, str) else getattr(ep, "__module__", "")
-    if module.startswith(_CONTINUOUS_MODULES):
-        raise TypeError(
-            f"the accuracy experiment trains a DQN option policy, which needs Discrete actions; "
-            f"{env_id} has continuous actions. {CONTINUOUS_HINT}"
-        )
-
-
-def _rss_bytes() -> int:
-    """This process's resident memory (0 where /proc is missing: the check is then skipped)."""
-    try:
-        with open("/proc/self/statm") as f:
-            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
-    except (OSError, ValueError, IndexError):
-        return 0
-
-
-def _available_bytes() -> int | None:
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
-def fit_n_envs(cfg: AccuracyConfig, n_envs: int, env_bytes: int) -> int:
-    """``n_envs``, shrunk (with a warning) so the envs fit in 70% of the available memory.
-
-    ``env_bytes`` is the memory one env instance took when it was built (an overestimate:
-    it includes the modules its first build imported).
-
-    Raises:
-        MemoryError: not even one more env fits.
-    """
-    avail = _available_bytes()
-    if avail is None or env_bytes * n_envs <= 0.7 * avail:
-        return n_envs
-    fit = int(0.7 * avail // env_bytes)
-    if fit < 1:
-        raise MemoryError(
-            f"one {cfg.env_id} env took {env_bytes / 1e6:.0f} MB and only "
-            f"{avail / 1e6:.0f} MB are available: free memory and rerun"
-        )
-    import warnings
-
-    warnings.warn(
-        f"--n-envs {n_envs}: {n_envs} {cfg.env_id} envs of about {env_bytes / 1e6:.0f} MB each "
-        f"would not fit in the {avail / 1e6:.0f} MB available; stepping {fit} at a time "
-        "instead (the results are the same, only slower)",
-        stacklevel=2,
-    )
-    return fit
-
-
-def check_domain(cfg: AccuracyConfig, probe: gym.Env, *, needs_policy: bool = True) -> None:
-    """Refuse, from one env instance, a domain this experiment cannot run (before building more).
-
-    Raises:
-        ValueError: no start states. TypeError: not a Discrete action space.
-    """
-    domain = find_domain(probe)
-    if not domain.start_states:
-        raise ValueError(
-            f"{cfg.env_id} has no start states S0: the accuracy experiment resets to each of them"
-        )
-    if needs_policy and not isinstance(probe.action_space, gym.spaces.Discrete):
-        raise TypeError(
-            f"the accuracy experiment trains a DQN option policy, which needs a Discrete action "
-            f"space; {cfg.env_id} has {probe.action_space}. {CONTINUOUS_HINT}"
-        )
-
-
-def _open_run(cfg: AccuracyConfig, out: Path, resume: bool) -> RunDir:
-    """Open the run directory; refuse a checkpoint of other settings, or more episodes held."""
-    run = RunDir(
-        out,
-        asdict(cfg),
-        kind="accuracy",
-        resume=resume,
-        extendable=RESUMABLE_CHANGES,
-        resume_hint="--no-resume (resume=False)",
-        out_hint="another --out",
-    )
-    if not resume:
-        if cfg.checkpoint_every == 0:
-            run.discard_checkpoint()  # it would disagree with the files this run writes
-        return run
-    held = run.resume_step() or 0  # a checkpoint's step is the episodes it holds
-    m = out / "metrics.json"
-    if m.exists():
-        try:
-            held = max(held, int(json.loads(m.read_text())["episodes_done"]))
-        except (ValueError, KeyError, TypeError):
-            pass  # an unreadable metrics file is rewritten from the checkpoint
-    if cfg.episodes < held:
-        raise RunMismatchError(
-            f"{out} holds {held} finished episodes, more than the {cfg.episodes} asked for; "
-            f"its files are left as they are. Continue it with --episodes {held} or more, read "
-            f"it with `initsets compare {out}`, or start over with --no-resume"
-        )
-    return run
-
-
-def _checkpoint(
-    run: RunDir, ep: int, X, Y, learner, policy: GoalPolicy | None, history: list
-) -> int:
-    """One checkpoint: decisions, global RNGs, the learner and the option policy."""
-    state = {
-        "episode": ep,
-        "rng": {
-            "random": random.getstate(),
-            "numpy": np.random.get_state(),  # noqa: NPY002
-            "torch": th.get_rng_state(),
-        },
-        "X": X[: ep + 1],
-        "Y": Y[: ep + 1],
-        "train": list(history),
-    }
-    parts: dict[str, Any] = {"state": state, "learner": learner.state_dict()}
-    if policy is not None:
-        parts["policy"] = policy.state_dict()
-    return run.write_checkpoint(ep + 1, parts)
-
-
-def _resume(run: RunDir, X, Y, learner, policy: GoalPolicy | None) -> tuple[int, list]:
-    """Restore the checkpoint into the freshly built components; returns episodes done."""
-    parts = run.read_checkpoint()
-    state = parts["state"]
-    done = int(state["episode"]) + 1
-    X[:done], Y[:done] = state["X"][:done], state["Y"][:done]
-    learner.load_state_dict(parts["learner"])
-    if policy is not None:
-        policy.load_state_dict(parts["policy"])
-    random.setstate(state["rng"]["random"])
-    np.random.set_state(state["rng"]["numpy"])  # noqa: NPY002
-    th.set_rng_state(state["rng"]["torch"])
-    return done, list(state.get("train", []))[:done]

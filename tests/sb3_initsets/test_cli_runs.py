@@ -13,6 +13,7 @@ import pytest
 from sb3_initsets.cli import main as cli_main
 from sb3_initsets.common.rundir import RunMismatchError
 from sb3_initsets.experiments import accuracy as A
+from sb3_initsets.experiments import accuracy_checks
 from sb3_initsets.experiments.accuracy import AccuracyConfig, run_accuracy
 
 ENV = "InitSet-FourRooms-Symbolic-v0"
@@ -103,7 +104,7 @@ def test_fewer_episodes_than_held_is_refused_and_files_stay(tmp_path) -> None:
 
 def test_ctrl_c_exits_130_with_a_resume_hint_and_resumes(tmp_path, monkeypatch, capsys) -> None:
     calls = {"n": 0}
-    real = A._checkpoint
+    real = A.write_checkpoint
 
     def interrupt_second(*a, **k):
         calls["n"] += 1
@@ -111,7 +112,7 @@ def test_ctrl_c_exits_130_with_a_resume_hint_and_resumes(tmp_path, monkeypatch, 
             raise KeyboardInterrupt
         return real(*a, **k)
 
-    monkeypatch.setattr(A, "_checkpoint", interrupt_second)
+    monkeypatch.setattr(A, "write_checkpoint", interrupt_second)
     argv = ["accuracy", "--method", "random", "--out", str(tmp_path), *TINY[2:], "--episodes", "3"]
     assert cli_main(argv) == 130
     err = capsys.readouterr().err
@@ -131,10 +132,10 @@ def test_bad_config_values_are_refused() -> None:
 
 
 def test_n_envs_shrinks_to_fit_memory(monkeypatch) -> None:
-    monkeypatch.setattr(A, "_available_bytes", lambda: 1000 * 2**20)
+    monkeypatch.setattr(accuracy_checks, "available_bytes", lambda: 1000 * 2**20)
     cfg = AccuracyConfig(env_id=ENV)
     with pytest.warns(UserWarning, match="would not fit in the 1049 MB available; stepping 7"):
-        assert A.fit_n_envs(cfg, 256, 90 * 2**20) == 7  # 0.7 * 1000 / 90 = 7.8
+        assert accuracy_checks.fit_n_envs(cfg, 256, 90 * 2**20) == 7  # 0.7 * 1000 / 90 = 7.8
     with pytest.raises(MemoryError, match="took 2097 MB and only 1049 MB are available"):
-        A.fit_n_envs(cfg, 4, 2000 * 2**20)
-    assert A.fit_n_envs(cfg, 4, 2**20) == 4
+        accuracy_checks.fit_n_envs(cfg, 4, 2000 * 2**20)
+    assert accuracy_checks.fit_n_envs(cfg, 4, 2**20) == 4

@@ -91,6 +91,19 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         + ["--deselect", T + "test_rainbow.py::test_learns_cartpole"],
     ),
     "callbacks": ("sb3_initsets/callbacks.py", [T + "test_callbacks.py"]),
+    "policy": (
+        "sb3_initsets/experiments/policy.py",
+        [T + "test_policy.py", T + "test_rainbow_protocol_replay.py"],
+    ),
+    "accuracy_result": (
+        "sb3_initsets/experiments/accuracy_result.py",
+        [
+            T + "test_accuracy.py::test_bookkeeping_against_known_learner_and_policy",
+            T
+            + "test_accuracy.py::test_recall_specificity_and_balanced_accuracy_count_the_scored_pairs",
+            T + "test_accuracy.py::test_same_seed_same_csv_and_resume",
+        ],
+    ),
     "snapshots": (
         "gym_options/snapshots/base.py",
         [G + "test_domain.py", "tests/test_properties.py"],

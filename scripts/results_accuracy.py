@@ -1,7 +1,7 @@
 """Make docs/results.md's numbers: every method x seed of the accuracy experiment, then a summary.
 
     .venv/bin/python scripts/results_accuracy.py --out runs/results --jobs 2
-    .venv/bin/python scripts/results_accuracy.py --out runs/results --summary-only
+    .venv/bin/python scripts/results_accuracy.py --out runs/results --summary-only [--at-sweep N]
 
 Runs are resumable (each run directory checkpoints every sweep; a finished run is skipped), so
 rerunning the same command after an interruption finishes only what is missing. The summary
@@ -62,7 +62,10 @@ def bootstrap_ci(x: np.ndarray, n: int = 10_000, seed: int = 0) -> tuple[float, 
     return float(lo), float(hi)
 
 
-def summarise(out: Path, methods: list[str], seeds: list[int]) -> dict:
+def summarise(out: Path, methods: list[str], seeds: list[int], upto: int | None = None) -> dict:
+    """Per method, the metrics at the last sweep all its seeds have (or at sweep ``upto``,
+    1-based, written to ``summary-sweepN.*`` and ``curves-sweepN.png``)."""
+    tag = "" if upto is None else f"-sweep{upto}"
     rows, curves = {}, {}
     for m in methods:
         runs = []
@@ -73,6 +76,10 @@ def summarise(out: Path, methods: list[str], seeds: list[int]) -> dict:
         if not runs:
             continue
         n_ep = min(len(j["overall_accuracy"]) for j in runs)
+        if upto is not None:
+            if n_ep < upto:
+                continue
+            n_ep = upto
 
         A, S = _per_seed(runs, n_ep, "overall_accuracy"), _per_seed(runs, n_ep, "overall_true_size")
         P, BA = (
@@ -107,8 +114,8 @@ def summarise(out: Path, methods: list[str], seeds: list[int]) -> dict:
             "per_seed_balanced_accuracy": BA[:, -1].round(4).tolist(),
             "true_size_curve": S.mean(axis=0).round(4).tolist(),
         }
-    (out / "summary.json").write_text(json.dumps(rows, indent=1))
-    with open(out / "summary.csv", "w") as f:
+    (out / f"summary{tag}.json").write_text(json.dumps(rows, indent=1))
+    with open(out / f"summary{tag}.csv", "w") as f:
         cols = ("accuracy", "true_size", "balanced_accuracy", "recall", "specificity")
         f.write("method,seeds,episodes," + ",".join(f"{c},{c}_lo,{c}_hi" for c in cols) + "\n")
         for m, r in rows.items():
@@ -134,7 +141,7 @@ def summarise(out: Path, methods: list[str], seeds: list[int]) -> dict:
             ax.set_xlabel("sweep")
         axes[0].legend(fontsize=7)
         fig.tight_layout()
-        fig.savefig(out / "curves.png", dpi=110)
+        fig.savefig(out / f"curves{tag}.png", dpi=110)
     except ImportError:
         pass
     return rows
@@ -149,6 +156,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--overrides", default="{}", help="JSON AccuracyConfig overrides")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--summary-only", action="store_true")
+    p.add_argument(
+        "--at-sweep", type=int, default=None, help="summarise the first N sweeps (1-based) only"
+    )
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -171,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
             ]
             for f in as_completed(futs):
                 print(f.result(), flush=True)
-    rows = summarise(out, args.methods, args.seeds)
+    rows = summarise(out, args.methods, args.seeds, args.at_sweep)
     for m, r in rows.items():
         print(
             f"{m:20s} n={r['seeds']} acc {r['accuracy']:.3f} [{r['accuracy_ci'][0]:.3f}, "

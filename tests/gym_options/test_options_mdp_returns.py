@@ -112,3 +112,44 @@ def test_return_matches_the_discounted_sum_of_the_rewards_seen(gamma: float) -> 
             assert info["duration"] == len(rewards) and d.pos == pos
             assert ret == pytest.approx(sum(gamma**t * r for t, r in enumerate(rewards)))
             assert term == (pos == L)
+
+
+# -- found by mutation testing (scripts/mutate.py options_mdp) ---------------------------------
+
+
+def test_failure_termination_and_truncation_each_end_the_option_alone() -> None:
+    d = TollRoad()
+    env = OptionsMDP(d, lambda obs: 0, gamma=0.5, max_decisions=None)  # always left
+    env.reset(options={"start_state": 1})  # cell 2
+    _, ret, term, trunc, info = env.step(0)  # reach_3, walking away: enters 1, then the pit
+    assert (ret, info["duration"], info["option_success"], term, trunc) == (
+        1.0,
+        2,
+        False,
+        False,
+        False,
+    )
+    assert d.failed()
+    env = OptionsMDP(d, lambda obs: 1, gamma=0.5, max_decisions=None)  # always right
+    env.reset(options={"start_state": 6})  # cell 7
+    _, ret, term, trunc, info = env.step(0)  # reach_3, walking away: the terminal cell
+    assert (ret, info["duration"], info["option_success"], term, trunc) == (
+        100.0,
+        1,
+        False,
+        True,
+        False,
+    )
+    limited = gym.wrappers.TimeLimit(d, max_episode_steps=3)
+    env = OptionsMDP(limited, lambda obs: 1, gamma=0.5, max_decisions=None)
+    env.reset(options={"start_state": 0})  # cell 1
+    _, ret, term, trunc, info = env.step(0)  # reach_3 (cells 2, 3): reached at step 2
+    assert (info["duration"], info["option_success"], trunc) == (2, True, False)
+    _, ret, term, trunc, info = env.step(2)  # reach_end from 3: the time limit after one step
+    assert (ret, info["duration"], info["option_success"], term, trunc) == (
+        4.0,
+        1,
+        False,
+        False,
+        True,
+    )

@@ -58,7 +58,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "gym_options/wrappers/option_execution.py",
         [G + "test_option_execution.py"],
     ),
-    "samplers": ("gym_options/wrappers/samplers.py", [G + "test_option_execution.py"]),
+    "samplers": (
+        "gym_options/wrappers/samplers.py",
+        [G + "test_samplers.py", G + "test_option_execution.py"],
+    ),
     "rollouts": (
         "sb3_initsets/experiments/rollouts.py",
         [

@@ -98,6 +98,12 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "gym_options/snapshots/base.py",
         [G + "test_domain.py", "tests/test_properties.py"],
     ),
+    # base.py has no mutants (mutmut 3.10 skips the decorated Snapshot class; the backend's
+    # methods are abstract): the MiniGrid backend is the snapshot code FourRooms runs
+    "snapshots_minigrid": (
+        "gym_options/snapshots/minigrid.py",
+        [G + "test_domain.py", "tests/test_properties.py"],
+    ),
 }
 
 #: Focused targets: name -> (module, the few tests that pin it, globs of the mutants to run).

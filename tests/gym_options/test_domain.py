@@ -143,3 +143,41 @@ def test_adapter_bad_input() -> None:
         ValueError, match=re.escape("OptionsEnv has no options; add one with add_option()")
     ):
         OptionExecution(env)
+
+
+def test_minigrid_backend_carrying_step_count_and_static_grid() -> None:
+    # found by mutation testing (scripts/mutate.py snapshots_minigrid): the carried object and
+    # the step count were never compared with values known independently of the capture
+    import minigrid  # noqa: F401
+    from minigrid.core.world_object import Box, Key
+
+    env = gym.make("MiniGrid-DoorKey-5x5-v0").unwrapped
+    env.reset(seed=1)
+    for _ in range(3):
+        env.step(0)  # turn left: step_count 3
+    env.carrying = Box("red", contains=Key("yellow"))
+    b = MiniGridBackend()
+    state = b.capture(env)
+    assert state.step_count == 3
+    env.carrying.contains.color = "blue"  # the live object changes after the capture
+    env.carrying, env.step_count = None, 0
+    b.restore(env, state)
+    assert env.step_count == 3
+    assert (env.carrying.type, env.carrying.color) == ("box", "red")
+    assert (env.carrying.contains.type, env.carrying.contains.color) == ("key", "yellow")
+    env.carrying.contains.color = "green"  # and the restored one is not the snapshot's
+    b.restore(env, state)
+    assert env.carrying.contains.color == "yellow"
+
+    static = MiniGridBackend(static_grid=True)
+    s = static.capture(env)
+    assert s.grid is None
+    door = next(
+        (x, y)
+        for x in range(5)
+        for y in range(5)
+        if env.grid.get(x, y) and env.grid.get(x, y).type == "door"
+    )
+    env.grid.set(*door, None)
+    static.restore(env, s)  # a static grid is left as it is
+    assert env.grid.get(*door) is None

@@ -58,7 +58,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "gym_options/wrappers/option_execution.py",
         [G + "test_option_execution.py"],
     ),
-    "samplers": ("gym_options/wrappers/samplers.py", [G + "test_option_execution.py"]),
+    "samplers": (
+        "gym_options/wrappers/samplers.py",
+        [G + "test_samplers.py", G + "test_option_execution.py"],
+    ),
     "rollouts": (
         "sb3_initsets/experiments/rollouts.py",
         [
@@ -106,6 +109,12 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     ),
     "snapshots": (
         "gym_options/snapshots/base.py",
+        [G + "test_domain.py", "tests/test_properties.py"],
+    ),
+    # base.py has no mutants (mutmut 3.10 skips the decorated Snapshot class; the backend's
+    # methods are abstract): the MiniGrid backend is the snapshot code FourRooms runs
+    "snapshots_minigrid": (
+        "gym_options/snapshots/minigrid.py",
         [G + "test_domain.py", "tests/test_properties.py"],
     ),
 }

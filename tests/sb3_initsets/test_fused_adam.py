@@ -29,15 +29,21 @@ def _train(net, opt, step_fn, steps: int) -> None:
         step_fn()
 
 
+def _twins(lr: float = 3e-3, **kw):
+    """Two equal networks, each with its own fused Adam: (ref, ref_opt, fast, fast_opt)."""
+    ref, fast = _net(), _net()
+    ref_opt = torch.optim.Adam(ref.parameters(), lr=lr, fused=True, **kw)
+    fast_opt = torch.optim.Adam(fast.parameters(), lr=lr, fused=True, **kw)
+    return ref, ref_opt, fast, fast_opt
+
+
 def _same(a: torch.nn.Module, b: torch.nn.Module) -> bool:
     return all(torch.equal(p, q) for p, q in zip(a.parameters(), b.parameters()))
 
 
 @pytest.mark.parametrize("kw", [{}, {"weight_decay": 0.01, "betas": (0.8, 0.9), "eps": 1e-3}])
 def test_same_parameters_and_state_as_adam_step(kw) -> None:
-    ref, fast = _net(), _net()
-    ref_opt = torch.optim.Adam(ref.parameters(), lr=3e-3, fused=True, **kw)
-    fast_opt = torch.optim.Adam(fast.parameters(), lr=3e-3, fused=True, **kw)
+    ref, ref_opt, fast, fast_opt = _twins(**kw)
     fused = FusedAdamStep(fast_opt)
     assert fused.params is not None  # the fast path is taken, not the fallback
     _train(ref, ref_opt, ref_opt.step, 6)
@@ -50,9 +56,7 @@ def test_same_parameters_and_state_as_adam_step(kw) -> None:
 
 
 def test_learning_rate_changes_reach_the_update() -> None:
-    ref, fast = _net(), _net()
-    ref_opt = torch.optim.Adam(ref.parameters(), lr=1e-2, fused=True)
-    fast_opt = torch.optim.Adam(fast.parameters(), lr=1e-2, fused=True)
+    ref, ref_opt, fast, fast_opt = _twins(lr=1e-2)
     fused = FusedAdamStep(fast_opt)
     _train(ref, ref_opt, ref_opt.step, 3)
     _train(fast, fast_opt, fused.step, 3)
@@ -66,12 +70,10 @@ def test_learning_rate_changes_reach_the_update() -> None:
 def test_a_loaded_optimizer_state_is_used_not_the_one_read_before() -> None:
     # a checkpoint restored into the optimizer replaces its state tensors; stepping the old
     # ones would leave the loaded moments unused and the update different from Adam's
-    ref, fast = _net(), _net()
-    ref_opt = torch.optim.Adam(ref.parameters(), lr=3e-3, fused=True)
-    fast_opt = torch.optim.Adam(fast.parameters(), lr=3e-3, fused=True)
+    ref, ref_opt, fast, fast_opt = _twins()
     fused = FusedAdamStep(fast_opt)
     _train(fast, fast_opt, fused.step, 4)  # fused has read fast_opt's state tensors
-    other, other_opt = _net(1), None
+    other = _net(1)
     other_opt = torch.optim.Adam(other.parameters(), lr=3e-3, fused=True)
     _train(other, other_opt, other_opt.step, 2)
     saved = copy.deepcopy(other_opt.state_dict())
@@ -99,9 +101,7 @@ def test_other_optimizers_fall_back_to_their_own_step() -> None:
 
 
 def test_a_tensor_without_gradient_goes_through_adam_step() -> None:
-    ref, fast = _net(), _net()
-    ref_opt = torch.optim.Adam(ref.parameters(), lr=3e-3, fused=True)
-    fast_opt = torch.optim.Adam(fast.parameters(), lr=3e-3, fused=True)
+    ref, ref_opt, fast, fast_opt = _twins()
     fused = FusedAdamStep(fast_opt)
     _train(ref, ref_opt, ref_opt.step, 2)
     _train(fast, fast_opt, fused.step, 2)

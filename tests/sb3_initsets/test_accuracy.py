@@ -368,3 +368,19 @@ def test_recall_specificity_and_balanced_accuracy_count_the_scored_pairs() -> No
     # no positive among the scored pairs: recall undefined (NaN), not 0 or 1
     none = AccuracyResult(AccuracyConfig(), ["a", "b"], X, np.zeros_like(Y), valid=valid)
     assert np.isnan(none.overall_recall[0]) and none.overall_specificity[0] == pytest.approx(4 / 7)
+
+
+def test_metrics_json_holds_the_rates_and_null_where_undefined(tmp_path) -> None:
+    from sb3_initsets.common.rundir import RunDir
+    from sb3_initsets.experiments.accuracy import AccuracyResult
+    from sb3_initsets.experiments.accuracy_result import write_metrics
+
+    X = np.array([[[1, 0], [0, 0]], [[1, 0], [0, 1]]], dtype=bool)  # 2 episodes
+    Y = np.array([[[0, 0], [0, 0]], [[1, 0], [1, 1]]], dtype=bool)  # no positive in the first
+    cfg = AccuracyConfig()
+    write_metrics(RunDir(tmp_path, {}, kind="test"), AccuracyResult(cfg, ["a", "b"], X, Y))
+    j = json.loads((tmp_path / "metrics.json").read_text())
+    assert j["overall_recall"] == [None, pytest.approx(2 / 3)]
+    assert j["overall_specificity"] == [pytest.approx(3 / 4), pytest.approx(1.0)]
+    assert j["overall_balanced_accuracy"] == [None, pytest.approx((2 / 3 + 1) / 2)]
+    assert j["overall_predicted_size"] == [pytest.approx(1 / 4), pytest.approx(2 / 4)]

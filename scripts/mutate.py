@@ -104,6 +104,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             T + "test_accuracy.py::test_bookkeeping_against_known_learner_and_policy",
             T
             + "test_accuracy.py::test_recall_specificity_and_balanced_accuracy_count_the_scored_pairs",
+            T + "test_accuracy.py::test_metrics_json_holds_the_rates_and_null_where_undefined",
             T + "test_accuracy.py::test_same_seed_same_csv_and_resume",
         ],
     ),

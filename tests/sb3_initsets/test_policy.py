@@ -161,3 +161,57 @@ def test_bad_settings(view) -> None:
         policy(view, "dqn", her="future")
     with pytest.raises(TypeError, match="Discrete action space"):
         GoalPolicy(view.observation_space, gym.spaces.Box(-1, 1, (2,)), None)
+
+
+@pytest.mark.parametrize("agent", ["dqn", "rainbow"])
+def test_a_saved_policy_loads_into_a_fresh_one_and_continues_identically(
+    view, agent, tmp_path
+) -> None:
+    # everything a resumed accuracy run needs: networks, replay, the driver's counters and RNG,
+    # epsilon and SB3's own update counters; checked by continuing both and comparing
+    trajs = [
+        make_traj([(1, 1), (2, 1), (3, 1), (3, 2)], (3, 2), terminated=True),
+        make_traj([(5, 5), (5, 6), (6, 6), (7, 6)], (1, 7), terminated=False),
+    ]
+    a = policy(view, agent, train_freq=2)
+    a.on_appended(a.add(trajs * 3))
+    a.epsilon = 0.37
+    a.rng.random(5)  # the driver's RNG has moved on from its seed
+    path = tmp_path / "policy.initsets"
+    a.save(str(path))
+    b = policy(view, agent, train_freq=2)
+    assert b.counters() != a.counters()
+    b.load_state(str(path))
+    ca, cb = a.counters(), b.counters()
+    assert ca == cb and ca["n_appended"] > 0 and ca["n_updates"] > 0 and ca["epsilon"] == 0.37
+    assert b.replay_size() == a.replay_size() > 0
+    for pa, pb in zip(a.model.policy.parameters(), b.model.policy.parameters()):
+        assert th.equal(pa, pb)
+    obs = {
+        "observation": np.random.default_rng(3).random((16, 3), dtype=np.float32),
+        "desired_goal": np.random.default_rng(4).random((16, 2), dtype=np.float32),
+    }
+    th.manual_seed(7)  # acting noise (rainbow) drawn from the same torch state for both
+    act_a = a.act(obs)
+    th.manual_seed(7)
+    np.testing.assert_array_equal(b.act(obs), act_a)
+    # minibatches come from the global NumPy RNG (SB3's buffers), which the accuracy
+    # checkpoint saves beside the policy's state, not inside it
+    th.manual_seed(8), np.random.seed(8)  # noqa: NPY002
+    sa = a.on_appended(a.add(trajs))
+    th.manual_seed(8), np.random.seed(8)  # noqa: NPY002
+    assert b.on_appended(b.add(trajs)) == sa
+    for pa, pb in zip(a.model.policy.parameters(), b.model.policy.parameters()):
+        assert th.equal(pa, pb)
+
+
+def test_a_state_without_counters_keeps_the_fresh_ones(view) -> None:
+    a = policy(view, "dqn")
+    a.on_appended(a.add([make_traj([(1, 1), (2, 1), (3, 1)], (3, 1), terminated=True)] * 4))
+    state = a.state_dict()
+    del state["counters"]  # a state written before counters were saved
+    b = policy(view, "dqn")
+    fresh = b.counters()
+    b.load_state_dict(state)
+    assert b.counters()["n_appended"] == fresh["n_appended"] == 0
+    assert b.replay_size() == a.replay_size()

@@ -154,6 +154,26 @@ def test_match_layout_transposes_images_to_the_model_layout() -> None:
         match_layout({"observation": np.zeros((4, 3, 3, 3)), "g": np.zeros((4, 2))}, space)
 
 
+def test_match_layout_the_other_way_and_what_passes_untouched() -> None:
+    hwc_space = gym.spaces.Dict({"img": gym.spaces.Box(0, 255, (6, 5, 2), np.uint8)})
+    chw = np.arange(4 * 2 * 6 * 5, dtype=np.uint8).reshape(4, 2, 6, 5)
+    out = match_layout({"img": chw}, hwc_space)["img"]
+    np.testing.assert_array_equal(out, chw.transpose(0, 2, 3, 1))  # CHW -> HWC
+    assert out.flags["C_CONTIGUOUS"]  # a copy in the new layout, not a strided view
+    hwc = np.zeros((4, 6, 5, 2), np.uint8)
+    assert match_layout({"img": hwc}, hwc_space)["img"] is hwc  # already matching: untouched
+    vec_space = gym.spaces.Dict({"v": gym.spaces.Box(0, 1, (3,)), "w": gym.spaces.Box(0, 1, (2,))})
+    v, w = np.zeros((7, 3)), np.ones((7, 2))
+    out = match_layout({"v": v, "w": w, "extra": np.zeros(1)}, vec_space)
+    assert out.keys() == {"v", "w"} and out["v"] is v and out["w"] is w  # only the space's keys
+    with pytest.raises(ValueError) as e:
+        match_layout({"v": np.zeros((7, 4)), "w": w}, vec_space)
+    assert str(e.value) == (
+        "observation key 'v' has per-step shape (4,), the option policy expects (3,) "
+        "(or its HWC/CHW transpose)"
+    )
+
+
 def test_bad_settings(view) -> None:
     with pytest.raises(ValueError, match="Unknown agent 'rainbw'"):
         policy(view, "rainbw")
@@ -215,3 +235,54 @@ def test_a_state_without_counters_keeps_the_fresh_ones(view) -> None:
     b.load_state_dict(state)
     assert b.counters()["n_appended"] == fresh["n_appended"] == 0
     assert b.replay_size() == a.replay_size()
+
+
+def test_goal_image_becomes_an_extra_channel_in_the_models_layout() -> None:
+    # the paper's agent: the goal drawn as an image channel stacked on the frame (36x36:
+    # the smallest input SB3's NatureCNN takes)
+    obs_space = gym.spaces.Dict(
+        {
+            "observation": gym.spaces.Box(0, 255, (36, 36, 1), np.uint8),
+            "achieved_goal": gym.spaces.Box(0, 1, (2,)),
+            "desired_goal": gym.spaces.Box(0, 1, (2,)),
+        }
+    )
+
+    def goal_image(goals: np.ndarray) -> np.ndarray:  # a bright pixel at the goal's cell
+        img = np.zeros((len(goals), 36, 36, 1), np.uint8)
+        for i, (x, y) in enumerate((goals * 35).round().astype(int)):
+            img[i, y, x, 0] = 255
+        return img
+
+    p = GoalPolicy(
+        obs_space,
+        gym.spaces.Discrete(3),
+        lambda a, g: np.all(a == g, axis=-1),
+        agent="dqn",
+        goal_image=goal_image,
+        buffer_size=100,
+        net_arch=[8],
+        seed=0,
+    )
+    frames = np.random.default_rng(0).integers(0, 255, (3, 36, 36, 1), dtype=np.uint8)
+    goals = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], np.float32)
+    out = p.net_obs({"observation": frames, "desired_goal": goals})
+    assert list(out) == ["observation"]  # the goal travels only in the image
+    x = out["observation"]
+    assert x.shape == (3, 2, 36, 36)  # SB3's channel-first layout, frame first, then the goal
+    np.testing.assert_array_equal(x[:, 0], frames[..., 0])
+    assert x[0, 1, 0, 0] == x[1, 1, 0, 35] == x[2, 1, 35, 0] == 255
+    assert x[:, 1].sum() == 3 * 255
+    assert p.act({"observation": frames, "desired_goal": goals}).shape == (3,)
+    with pytest.raises(ValueError, match="goal_image needs an HxWxC uint8 image observation"):
+        GoalPolicy(
+            gym.spaces.Dict(
+                {
+                    "observation": gym.spaces.Box(0, 1, (4,)),
+                    "desired_goal": obs_space["desired_goal"],
+                }
+            ),
+            gym.spaces.Discrete(3),
+            lambda a, g: a == g,
+            goal_image=goal_image,
+        )

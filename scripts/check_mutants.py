@@ -3,7 +3,7 @@
 For checking that a new test kills the survivors it was written for, without a mutmut rerun:
 the tests are copied into ``.mutmut/NAME/mutants/``, whose trampolined modules are imported, and
 each mutant is switched on in turn (mutmut's ``set_mutant_under_test``). Only plain test
-functions (no fixtures) can be run; parameters are given as strings.
+functions (no fixtures but ``tmp_path``, given a fresh temporary folder) can be run; parameters are given as strings.
 
 Usage:
     python scripts/check_mutants.py NAME 'tests.pkg.test_mod:test_func[:param],...' KEY [KEY ...]
@@ -14,9 +14,11 @@ Usage:
 from __future__ import annotations
 
 import importlib
+import inspect
 import os
 import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -52,7 +54,10 @@ def main() -> None:
     def first_failure() -> str | None:
         for item, f, params in tests:
             try:
-                f(*params)
+                if "tmp_path" in inspect.signature(f).parameters:  # pytest's fixture, by hand
+                    f(*params, tmp_path=Path(tempfile.mkdtemp()))
+                else:
+                    f(*params)
             except BaseException as e:  # noqa: BLE001 - pytest.fail raises a BaseException
                 return f"{item}: {type(e).__name__}: {str(e)[:120]}"
         return None

@@ -90,7 +90,17 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         [T + "test_rainbow.py", T + "test_rainbow_loss.py"]
         + ["--deselect", T + "test_rainbow.py::test_learns_cartpole"],
     ),
-    "callbacks": ("sb3_initsets/callbacks.py", [T + "test_callbacks.py"]),
+    "callbacks": (
+        "sb3_initsets/callbacks.py",
+        # the tensorboard accuracy run (33 s) and the learning test (15 s) are left out
+        [
+            T + "test_callbacks.py",
+            T + "test_nstep.py",
+            T + "test_ivf_time_left.py",
+            T + "test_safe_loading.py",
+            T + "test_tensorboard.py::test_tensorboard_log_has_initiation_scalars",
+        ],
+    ),
     "snapshots": (
         "gym_options/snapshots/base.py",
         [G + "test_domain.py", "tests/test_properties.py"],

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import csv
+import os
 import re
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -12,11 +14,13 @@ import torch as th
 from gymnasium import spaces
 from sb3_contrib import QRDQN
 from stable_baselines3 import DQN, SAC, TD3
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.logger import Logger, configure
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 import gym_options  # noqa: F401 - registers InitSet-*
-from sb3_initsets.callbacks import InitiationClassifierCallback, IVFCallback
-from sb3_initsets.learners.ivf import IVF
+from sb3_initsets.buffers import OptionReplayBuffer
+from sb3_initsets.callbacks import InitiationClassifierCallback, IVFCallback, option_spaces
+from sb3_initsets.learners.ivf import IVF, TIME_LEFT_KEY
 from sb3_initsets.learners.toy_envs import make_point_mass
 
 SMALL = {"net_arch": [32]}
@@ -354,3 +358,494 @@ def test_classifier_callback_saves_and_resumes_its_classifiers(tmp_path):
     fresh = InitiationClassifierCallback(weighted=False, save_path=path, resume=False)
     fresh.init_callback(DQN("MultiInputPolicy", env, seed=1))
     assert fresh.n_rollouts == 0 and not any(c.n_fits for c in fresh.classifiers)
+
+
+# --- found by mutation testing (scripts/mutate.py callbacks) -------------------------------
+
+
+class _Recorder(Logger):
+    """A logger that keeps every ``record`` call, in order (and writes nothing)."""
+
+    def __init__(self):
+        super().__init__(None, [])
+        self.calls = []
+
+    def record(self, key, value, exclude=None):
+        self.calls.append((key, value))
+        super().record(key, value, exclude)
+
+    def values(self, key):
+        return [v for k, v in self.calls if k == key]
+
+
+def _rooms(horizon=8):
+    return gym.make("InitSet-FourRooms-Symbolic-v0", horizon=horizon, sampler="uniform")
+
+
+def _two_rooms(horizon=8):
+    return DummyVecEnv([lambda: _rooms(horizon)] * 2)
+
+
+def _untrained(env, **kw):
+    """A DQN that only acts (at random: it never reaches learning_starts)."""
+    kw = {"learning_starts": 10_000, "buffer_size": 1000, "seed": 0, **kw}
+    return DQN("MultiInputPolicy", env, policy_kwargs=dict(SMALL), **kw)
+
+
+def _two_point_masses():
+    return DummyVecEnv([lambda: make_point_mass(goal_tolerance=0.5)] * 2)  # horizon 30
+
+
+def _random_td3(env, **kw):
+    """A TD3 that only acts (uniformly at random: it never reaches learning_starts)."""
+    kw = {"learning_starts": 10_000, "buffer_size": 2000, "seed": 0, **kw}
+    return TD3("MultiInputPolicy", env, policy_kwargs=dict(SMALL), **kw)
+
+
+def _rows(a, t):
+    """Replay rows ``[:t]`` of a (step, env, ...) array in the callback's order: step, then env."""
+    return a[:t].reshape(-1, *a.shape[2:])
+
+
+def test_ivf_callback_with_two_envs_stores_each_envs_transitions_and_logs_its_counts():
+    H = 30
+    model = _random_td3(_two_point_masses(), replay_buffer_class=OptionReplayBuffer)
+    rec = _Recorder()
+    model.set_logger(rec)
+    kw = {"batch_size": 16, "net_arch": (16,)}
+    cb = IVFCallback(train_freq=10, gradient_steps=2, learning_starts=40, ivf_kwargs=kw)
+    model.learn(800, callback=cb)
+    rb, ivf = model.replay_buffer, cb.ivf
+    T = rb.pos
+    assert T == 400 and ivf.size == 2 * T
+    for k in ("observation", "achieved_goal"):  # SB3's next observation is the terminal one
+        np.testing.assert_array_equal(ivf._obs[k][: 2 * T], _rows(rb.observations[k], T))
+        np.testing.assert_array_equal(ivf._next_obs[k][: 2 * T], _rows(rb.next_observations[k], T))
+    np.testing.assert_array_equal(ivf._goal[: 2 * T], _rows(rb.observations["desired_goal"], T))
+    np.testing.assert_array_equal(ivf._action[: 2 * T], _rows(rb.actions, T))
+    np.testing.assert_array_equal(ivf._cumulant[: 2 * T], _rows(rb.cumulants, T))
+    np.testing.assert_array_equal(ivf._done[: 2 * T], _rows(rb.dones, T))
+    # the time left, from each env's own step count in its episode
+    d = rb.dones[:T].astype(bool)
+    k = np.zeros((T, 2))
+    for e in range(2):
+        n = 0
+        for t in range(T):
+            k[t, e], n = n, (0 if d[t, e] else n + 1)
+    left = (H - k) / H
+    np.testing.assert_allclose(ivf._obs[TIME_LEFT_KEY][: 2 * T, 0], left.reshape(-1), atol=1e-6)
+    np.testing.assert_allclose(
+        ivf._next_obs[TIME_LEFT_KEY][: 2 * T, 0], (left - 1 / H).reshape(-1), atol=1e-6
+    )
+    # rollouts and successes counted over both envs
+    wins = rb.cumulants[:T] * d
+    assert cb._n_episodes == d.sum() and cb._n_success == wins.sum()
+    assert 0 < wins.sum() < d.sum()
+    # updates at calls 20, 30, ..., 200: every 10 calls once the replay holds 40 rows
+    calls = np.arange(20, T + 1, 10)
+    assert rec.values("initiation/ivf_updates") == [2 * (i + 1) for i in range(len(calls))]
+    assert rec.values("initiation/ivf_replay_size") == list(2 * calls)
+    eps, succ = np.cumsum(d.sum(1)), np.cumsum(wins.sum(1))
+    want = [succ[n - 1] / eps[n - 1] for n in calls if eps[n - 1]]
+    np.testing.assert_allclose(rec.values("initiation/rollout_success_rate"), want)
+    for key in ("loss", "td_error", "value"):
+        assert len(rec.values(f"initiation/ivf_{key}")) == len(calls)
+    assert ivf.n_updates == 2 * len(calls)
+
+
+def test_ivf_updates_get_the_greedy_policy_or_none():
+    for bootstrap in ("policy", "ivf"):
+        model = _untrained(_rooms())
+        kw = {"batch_size": 8, "net_arch": (8,)}
+        cb = IVFCallback(
+            bootstrap=bootstrap, train_freq=5, gradient_steps=3, learning_starts=10, ivf_kwargs=kw
+        )
+        cb.init_callback(model)
+        assert cb.ivf.policy == (cb.greedy_policy if bootstrap == "policy" else None)
+        calls, update = [], cb.ivf.update
+
+        def spy(n, policy=None, _update=update, _calls=calls):
+            _calls.append((n, policy))
+            return _update(n, policy=policy)
+
+        cb.ivf.update = spy
+        model.learn(60, callback=cb)  # learn keeps the IVF built above
+        want = cb.greedy_policy if bootstrap == "policy" else None
+        assert calls == [(3, want)] * len(range(10, 61, 5))
+        assert cb.ivf.n_updates == 3 * len(calls)
+
+
+def test_ivf_callback_stores_sb3s_scaled_actions_for_a_box_action_space(tmp_path):
+    from gymnasium.wrappers import RescaleAction
+
+    env = RescaleAction(make_point_mass(), -2.0, 2.0)  # the env acts in [-2, 2]
+    model = _model(TD3, env, tmp_path, learning_starts=50)
+    cb = IVFCallback(ivf_kwargs={"net_arch": (16,), "batch_size": 16}, learning_starts=16)
+    model.learn(100, callback=cb)
+    assert cb.ivf.action_space == spaces.Box(-1.0, 1.0, (2,), np.float32)
+    a = model.replay_buffer.actions[:100, 0]  # SB3 stores the actions scaled to [-1, 1]
+    np.testing.assert_array_equal(cb.ivf._action[:100], a)
+    assert np.abs(a).max() > 0.1  # so the env's actions (2 a) differ
+
+
+def _cat(parts, width):
+    return np.concatenate(parts) if parts else np.zeros((0, width), np.float32)
+
+
+def test_classifier_callback_adds_each_finished_rollout_to_its_options_classifier():
+    model = _random_td3(_two_point_masses(), replay_buffer_class=OptionReplayBuffer)
+    cb = InitiationClassifierCallback(weighted=False, refit_every=10**6)
+    model.learn(800, callback=cb)
+    rb = model.replay_buffer
+    T, d = rb.pos, rb.dones[: rb.pos].astype(bool)
+    # every rollout that ended, in the order they ended (step, then env): its states, its
+    # goal, its option and its outcome on its last step
+    want = {
+        (o, y): {"observation": [], "achieved_goal": [], "goal": []}
+        for o in range(4)
+        for y in (0, 1)
+    }
+    start = [0, 0]
+    for t, e in [(t, e) for t in range(T) for e in range(2) if d[t, e]]:
+        s = slice(start[e], t + 1)
+        w = want[(int(rb.options[t, e]), int(rb.cumulants[t, e]))]
+        for k in ("observation", "achieved_goal"):
+            w[k].append(rb.observations[k][s, e])
+        w["goal"].append(rb.observations["desired_goal"][s, e])
+        start[e] = t + 1
+    assert cb.n_rollouts == d.sum() and cb.n_rollouts > 10
+    n_pos = 0
+    for o, c in enumerate(cb.classifiers):
+        for y, (states, goals) in ((1, c.positive_examples()), (0, c.negative_examples())):
+            w = want[(o, y)]
+            np.testing.assert_array_equal(states["observation"], _cat(w["observation"], 2))
+            np.testing.assert_array_equal(states["achieved_goal"], _cat(w["achieved_goal"], 2))
+            np.testing.assert_array_equal(goals, _cat(w["goal"], 2))
+            n_pos += y * len(goals)
+    assert n_pos > 0
+
+
+def _fit_spies(cb):
+    seen = {}
+    for o, c in enumerate(cb.classifiers):
+
+        def spy(value_fn=None, *, _o=o, _fit=c.fit, **kw):
+            r = _fit(value_fn, **kw)
+            seen[_o] = (value_fn, r)
+            return r
+
+        c.fit = spy
+    return seen
+
+
+def test_refit_fits_the_options_with_new_examples_and_logs_their_mean():
+    env = _rooms()
+    state, goal = option_spaces(env.observation_space, "test")
+    ivf = IVF(state, goal, env.action_space, seed=0)
+    model = _untrained(env)
+    rec = _Recorder()
+    model.set_logger(rec)
+    cb = InitiationClassifierCallback(ivf=ivf, refit_every=5)
+    cb.init_callback(model)
+    assert cb.ivf is ivf
+    rng = np.random.default_rng(0)
+
+    def states(n):
+        return {
+            "observation": rng.random((n, 3), np.float32),
+            "achieved_goal": rng.random((n, 2), np.float32),
+        }
+
+    g = np.array([0.5, 0.5], np.float32)
+    for o in (0, 2, 3):  # both classes
+        cb.classifiers[o].add_rollout(states(6), g, True)
+        cb.classifiers[o].add_rollout(states(6), g, False)
+    cb.classifiers[1].add_rollout(states(6), g, True)  # positives only: it cannot fit yet
+    seen = _fit_spies(cb)
+    cb._dirty = {0, 1, 2}  # option 3 has nothing new
+    out = cb.refit()
+    assert sorted(seen) == [0, 1, 2] and seen[1][1] == {}
+    assert all(v[0] == ivf.value for v in seen.values())  # Equation 1 from the IVF
+    assert cb._dirty == {1}  # kept until it can fit
+    assert [c.n_fits for c in cb.classifiers] == [1, 0, 1, 0]
+    for k in ("loss", "accuracy"):
+        assert out[k] == pytest.approx(np.mean([seen[0][1][k], seen[2][1][k]]))
+        assert rec.values(f"initiation/classifier_{k}") == [out[k]]
+    assert rec.values("initiation/n_positive") == [24]
+    assert rec.values("initiation/n_negative") == [18]
+    seen.clear()
+    assert cb.refit() == {} and sorted(seen) == [1]  # nothing could fit: no classifier_*
+    assert len(rec.values("initiation/classifier_loss")) == 1
+    assert rec.values("initiation/n_positive") == [24, 24]
+    # predictions per row: each row's own option's classifier, given by index or name
+    x = states(5)
+    options = [2, 0, "bottom_left", np.int64(0), 3]
+    ids = cb.option_ids(options)
+    assert ids.dtype == np.int64 and ids.tolist() == [2, 0, 2, 0, 3]
+    p = cb.predict_proba(x, options)
+    one = [
+        cb.classifiers[o].predict_proba({k: v[i : i + 1] for k, v in x.items()})[0]
+        for i, o in enumerate(ids)
+    ]
+    assert p.dtype == np.float32
+    np.testing.assert_allclose(p, one, rtol=1e-5)
+    assert len(set(np.round(p, 4).tolist())) >= 3  # the fitted classifiers differ
+    assert cb.option_ids(np.int64(3)).tolist() == [3]
+    for bad in (True, 1.0, None):
+        msg = f"options must be option indices or names, got {bad!r}"
+        with pytest.raises(TypeError, match=re.escape(msg)):
+            cb.option_ids([bad])
+    for bad in (-1, 4):
+        msg = f"option index {bad} is out of range: the env has 4 options (0..3)"
+        with pytest.raises(ValueError, match=re.escape(msg)):
+            cb.option_ids([0, bad])
+    # a binary callback fits without a value function
+    plain = InitiationClassifierCallback(weighted=False)
+    plain.init_callback(model)
+    plain.classifiers[0].add_rollout(states(4), g, True)
+    plain.classifiers[0].add_rollout(states(4), g, False)
+    seen = _fit_spies(plain)
+    plain._dirty = {0}
+    assert set(plain.refit()) == {"loss", "accuracy"} and seen[0][0] is None
+
+
+def test_refit_needs_the_ivf_built_and_predict_proba_the_classifiers():
+    ivf_cb = IVFCallback()
+    cb = InitiationClassifierCallback(ivf=ivf_cb)
+    with pytest.raises(
+        RuntimeError, match=re.escape("has no classifiers yet: they are built when learn() starts")
+    ):
+        cb.predict_proba({}, [0])
+    model = _untrained(_rooms())
+    model.set_logger(_Recorder())
+    cb.init_callback(model)
+    assert cb.ivf is None
+    cb._dirty = {0}
+    with pytest.raises(
+        RuntimeError, match=re.escape("the IVF that weights the examples has not been built yet")
+    ):
+        cb.refit()
+    ivf_cb.init_callback(model)
+    assert cb.ivf is ivf_cb.ivf is not None
+
+
+def test_callback_arguments_are_checked_and_kept():
+    with pytest.raises(TypeError, match=re.escape("ivf must be an IVF or None, got str")):
+        IVFCallback("ivf")
+    with pytest.raises(
+        ValueError, match=re.escape("bootstrap must be 'policy' or 'ivf', got 'greedy'")
+    ):
+        IVFCallback(bootstrap="greedy")
+    for name in ("train_freq", "gradient_steps", "n_step"):
+        for bad in (0, True, 2.5):
+            with pytest.raises(
+                ValueError, match=re.escape(f"{name} must be a positive int, got {bad!r}")
+            ):
+                IVFCallback(**{name: bad})
+    with pytest.raises(
+        ValueError, match=re.escape("gradient_steps must be a positive int, got None")
+    ):
+        IVFCallback(gradient_steps=None)
+    kw = {"batch_size": 16}
+    cb = IVFCallback(
+        ivf_kwargs=kw,
+        train_freq=np.int64(3),
+        gradient_steps=np.int64(2),
+        n_step=np.int64(2),
+        learning_starts=7,
+        save_path=Path("run") / "x.pt",
+        resume=False,
+        horizon_is_failure=0,
+    )
+    assert (cb.train_freq, cb.gradient_steps, cb.n_step) == (3, 2, 2)
+    assert {type(v) for v in (cb.train_freq, cb.gradient_steps, cb.n_step)} == {int}
+    assert cb.learning_starts == 7 and cb.save_path == os.path.join("run", "x.pt")
+    assert cb.resume is False and cb.horizon_is_failure is False and cb.time_aware is False
+    assert cb.bootstrap == "policy" and cb.ivf is None and (cb._n_success, cb._n_episodes) == (0, 0)
+    cb.ivf_kwargs["gamma"] = 0.5
+    assert kw == {"batch_size": 16}  # a copy
+    assert IVFCallback(horizon_is_failure=False, time_aware=1).time_aware is True
+    assert IVFCallback(time_aware=False).time_aware is False and IVFCallback().time_aware is True
+    assert IVFCallback().train_freq == 32 and IVFCallback().resume is True
+    assert IVFCallback().save_path is None and IVFCallback(bootstrap="ivf").bootstrap == "ivf"
+
+    with pytest.raises(TypeError, match=re.escape("ivf must be an IVF or an IVFCallback, got str")):
+        InitiationClassifierCallback(ivf="ivf")
+    for bad in (0, True, 1.5):
+        with pytest.raises(
+            ValueError, match=re.escape(f"refit_every must be a positive int, got {bad!r}")
+        ):
+            InitiationClassifierCallback(weighted=False, refit_every=bad)
+    ck = {"reweight": "both", "epochs": 2}
+    c = InitiationClassifierCallback(
+        ivf=IVFCallback(),
+        classifier_kwargs=ck,
+        refit_every=np.int64(4),
+        save_path=Path("c.pt"),
+        resume=False,
+    )
+    assert c.classifier_kwargs == {"reweight": "both", "epochs": 2} and c.weighted is True
+    c.classifier_kwargs["epochs"] = 9
+    assert ck == {"reweight": "both", "epochs": 2}  # a copy
+    assert c.refit_every == 4 and type(c.refit_every) is int and c.save_path == "c.pt"
+    assert c.resume is False and c.n_rollouts == 0 and c.classifiers == []
+    plain = InitiationClassifierCallback(weighted=0)
+    assert plain.weighted is False and plain.classifier_kwargs == {"reweight": "none"}
+    assert plain.refit_every == 10 and plain.resume is True and plain.save_path is None
+    assert InitiationClassifierCallback(ivf=IVFCallback()).classifier_kwargs == {
+        "reweight": "negatives"
+    }
+
+
+def test_option_spaces_n_options_of_and_half_the_models_rate():
+    from sb3_initsets.callbacks import half_the_models_rate, n_options_of
+
+    env = _rooms()
+    state, goal = option_spaces(env.observation_space, "X")
+    assert (
+        list(state.spaces) == ["achieved_goal", "observation"]
+        and goal == env.observation_space["desired_goal"]
+    )
+    assert state["observation"] == env.observation_space["observation"]
+    box = spaces.Box(0, 1, (2,), np.float32)
+    missing = spaces.Dict({"observation": box, "achieved_goal": box})
+    with pytest.raises(
+        TypeError, match=re.escape("X needs the option-execution view's Dict observation with keys")
+    ):
+        option_spaces(missing, "X")
+    for g in (spaces.Discrete(3), spaces.Box(0, 1, (2, 2), np.float32)):
+        bad = spaces.Dict({"observation": box, "achieved_goal": box, "desired_goal": g})
+        with pytest.raises(
+            TypeError, match=re.escape(f"X needs a 1-D Box desired_goal space, got {g}")
+        ):
+            option_spaces(bad, "X")
+    with pytest.raises(
+        ValueError, match=re.escape("X needs a model with an env (model.get_env() is None)")
+    ):
+        n_options_of(None, "X")
+    n = n_options_of(_two_rooms(), "X")
+    assert n == 4 and type(n) is int
+    rate = lambda gs=4, **kw: half_the_models_rate(_untrained(env, **kw), gs)  # noqa: E731
+    assert half_the_models_rate(object(), 4) == 32  # no schedule at all
+    assert rate(train_freq=4, gradient_steps=0) == 32  # no updates per step
+    assert rate(1, train_freq=4, gradient_steps=3) == 3  # 2 / 0.75 rounds to 3
+    assert rate(4, train_freq=3, gradient_steps=1) == 24  # 8 / (1 / 3)
+    assert rate(1, train_freq=1, gradient_steps=10) == 1  # at least every step
+
+
+class _NoInfo(_NoOptions):
+    """Options but neither names nor an option id in its info."""
+
+    n_options = 2
+
+    def step(self, action):
+        return self.reset()[0], 0.0, False, False, {"is_success": False}
+
+
+def test_callbacks_refuse_infos_without_the_option_and_read_no_names():
+    msg = "info lacks 'is_success'/'option'; train on an option-execution view"
+    for cb in (IVFCallback(time_aware=False), InitiationClassifierCallback(weighted=False)):
+        model = _untrained(_NoInfo())
+        cb.init_callback(model)
+        assert cb.option_names == [] and cb.n_options == 2
+        with pytest.raises(KeyError, match=re.escape(f"{cb._owner}: {msg}")):
+            model.learn(5, callback=cb)
+    cb = InitiationClassifierCallback(weighted=False)
+    cb.init_callback(_untrained(_rooms()))
+    assert cb.option_names == ["top_left", "top_right", "bottom_left", "bottom_right"]
+
+
+def test_ivf_callback_init_builds_seeds_and_checks_its_ivf(tmp_path):
+    env = _rooms()
+    cb = IVFCallback()
+    cb.init_callback(_untrained(env, seed=5))
+    assert cb.ivf._kwargs["seed"] == 5 and cb.learning_starts == cb.ivf.batch_size == 128
+    assert cb.ivf.policy == cb.greedy_policy and cb._checked_add is False and cb._windows is None
+    assert cb.train_freq == 32 and TIME_LEFT_KEY in cb.ivf.observation_space.spaces
+    cb = IVFCallback(ivf_kwargs={"seed": 9}, learning_starts=3, train_freq=7)
+    cb.init_callback(_untrained(env, seed=5, train_freq=1))
+    assert cb.ivf._kwargs["seed"] == 9 and cb.learning_starts == 3 and cb.train_freq == 7
+    cb = IVFCallback(bootstrap="ivf")
+    cb.init_callback(_untrained(env, seed=None, train_freq=1))
+    assert cb.ivf._kwargs["seed"] is None and cb.ivf.policy is None and cb.train_freq == 8
+    cb = IVFCallback(n_step=3)
+    cb.init_callback(_untrained(_two_rooms()))
+    assert (cb._windows.n, cb._windows.n_envs) == (3, 2)
+    # a given IVF: its spaces are checked, its time input decides time_aware
+    state, goal = option_spaces(env.observation_space, "test")
+    aware_space = spaces.Dict(
+        {**state.spaces, TIME_LEFT_KEY: spaces.Box(0.0, 1.0, (1,), np.float32)}
+    )
+    aware = IVF(aware_space, goal, env.action_space)
+    plain = IVF(state, goal, env.action_space)
+    cb = IVFCallback(aware, horizon_is_failure=False)
+    cb.init_callback(_untrained(env))
+    assert cb.time_aware is True and cb.ivf is aware
+    cb = IVFCallback(plain)
+    cb.init_callback(_untrained(env))
+    assert cb.time_aware is False and cb.ivf is plain
+    with pytest.raises(ValueError, match=re.escape("IVFCallback: the IVF's observation_space")):
+        IVFCallback(plain, time_aware=True).init_callback(_untrained(env))
+    wrong = IVF(state, goal, spaces.Discrete(5))
+    with pytest.raises(
+        ValueError,
+        match=re.escape(
+            "IVFCallback: the IVF's action_space Discrete(5) does not match the model's Discrete(3)"
+        ),
+    ):
+        IVFCallback(wrong).init_callback(_untrained(env))
+    # a saved IVF is loaded (and decides time_aware), unless resume=False
+    path = tmp_path / "a" / "ivf.pt"
+    aware.add(
+        {k: np.zeros((1, *s.shape), np.float32) for k, s in aware_space.spaces.items()},
+        np.zeros((1, 2), np.float32),
+        np.zeros(1, np.int64),
+        {k: np.zeros((1, *s.shape), np.float32) for k, s in aware_space.spaces.items()},
+        np.zeros(1, np.float32),
+        np.zeros(1, np.float32),
+    )
+    IVFCallback(aware).save(path)
+    cb = IVFCallback(save_path=path, horizon_is_failure=False)
+    cb.init_callback(_untrained(env))
+    assert cb.ivf.size == 1 and cb.time_aware is True
+    cb = IVFCallback(save_path=path, horizon_is_failure=False, resume=False)
+    cb.init_callback(_untrained(env))
+    assert cb.ivf.size == 0 and cb.time_aware is False
+    with pytest.raises(
+        RuntimeError, match=re.escape("IVFCallback has no IVF yet: it is built when learn() starts")
+    ):
+        IVFCallback().save(tmp_path / "none.pt")
+
+
+def test_greedy_policy_is_the_models_deterministic_action():
+    env = _rooms()
+    model = _untrained(env)
+    cb = IVFCallback()
+    cb.init_callback(model)
+    obs = [env.reset(options={"option": o % 4, "start_state": 7 * o})[0] for o in range(12)]
+    batch = {k: np.stack([x[k] for x in obs]) for k in obs[0]}
+    want, _ = model.predict(batch, deterministic=True)
+    state = {k: batch[k] for k in ("observation", "achieved_goal")}
+    got = cb.greedy_policy(state, batch["desired_goal"])
+    np.testing.assert_array_equal(got.cpu().numpy().reshape(-1), want)
+    assert len(set(want.tolist())) > 1  # the states get different actions
+
+
+def test_classifier_callback_checks_a_loaded_files_options_and_saves_again(tmp_path):
+    path = tmp_path / "run" / "clf.pt"
+    cb = InitiationClassifierCallback(weighted=False, save_path=path)
+    cb.init_callback(_untrained(_two_rooms()))
+    assert len(cb._ep_states) == len(cb._ep_goal) == len(cb._ep_option) == 2
+    cb.n_rollouts = 3
+    cb.save(path)
+    cb.save(path)  # again, into the folder that now exists
+    again = InitiationClassifierCallback(weighted=False, save_path=path)
+    again.init_callback(_untrained(_rooms()))
+    assert again.n_rollouts == 3 and len(again.classifiers) == 4
+    cb.classifiers.pop()
+    cb.save(path)
+    msg = "InitiationClassifierCallback has 3 classifiers but the env has 4 options"
+    with pytest.raises(ValueError, match=re.escape(msg)):
+        InitiationClassifierCallback(weighted=False, save_path=path).init_callback(
+            _untrained(_rooms())
+        )

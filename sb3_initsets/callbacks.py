@@ -346,8 +346,11 @@ class IVFCallback(_OptionCallback):
         n_done = int(np.count_nonzero(dones))
         if n_done:
             nxt = {k: new[k].copy() for k in keys}
+            vn = getattr(self.model, "_vec_normalize_env", None)
             for i in np.flatnonzero(dones):
                 term = infos[i]["terminal_observation"]
+                if vn is not None:  # VecNormalize normalizes it; the IVF stores original ones
+                    term = vn.unnormalize_obs(term)
                 for k in keys:
                     nxt[k][i] = term[k]
         else:

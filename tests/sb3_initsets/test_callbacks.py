@@ -15,7 +15,7 @@ from gymnasium import spaces
 from sb3_contrib import QRDQN
 from stable_baselines3 import DQN, SAC, TD3
 from stable_baselines3.common.logger import Logger, configure
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import gym_options  # noqa: F401 - registers InitSet-*
 from sb3_initsets.buffers import OptionReplayBuffer
@@ -486,6 +486,61 @@ def test_ivf_callback_stores_sb3s_scaled_actions_for_a_box_action_space(tmp_path
     a = model.replay_buffer.actions[:100, 0]  # SB3 stores the actions scaled to [-1, 1]
     np.testing.assert_array_equal(cb.ivf._action[:100], a)
     assert np.abs(a).max() > 0.1  # so the env's actions (2 a) differ
+
+
+class _Log(gym.Wrapper):
+    """Records every observation the env returns (before any VecNormalize)."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.seen = []
+
+    def reset(self, **kw):
+        obs, info = super().reset(**kw)
+        self.seen.append(obs)
+        return obs, info
+
+    def step(self, action):
+        out = super().step(action)
+        self.seen.append(out[0])
+        return out
+
+
+def test_callbacks_see_the_original_observations_under_vecnormalize():
+    log = _Log(_rooms())
+    # clip_obs large: SB3 keeps only the normalized terminal observation, and un-normalizing a
+    # clipped one cannot give it back (for the replay buffer either)
+    venv = VecNormalize(DummyVecEnv([lambda: log]), norm_reward=False, clip_obs=1e6)
+    model = _untrained(venv)
+    ivf_cb = IVFCallback(time_aware=False)
+    clf_cb = InitiationClassifierCallback(weighted=False, refit_every=10**6)
+    model.learn(100, callback=[ivf_cb, clf_cb])
+    ivf, rb = ivf_cb.ivf, model.replay_buffer
+    # what the env returned: s_t is the last reset or step observation before step t, s'_t
+    # the observation step t returned (a terminal one at an episode's end)
+    d = rb.dones[:100, 0].astype(bool)
+    s_obs, s_next, i = [], [], 0
+    state = log.seen[0]
+    for t in range(100):
+        i += 1
+        s_obs.append(state)
+        s_next.append(log.seen[i])
+        if d[t]:
+            i += 1  # the reset that follows an episode's end
+        state = log.seen[i]
+    for k in ("observation", "achieved_goal"):
+        np.testing.assert_array_equal(ivf._obs[k][:100], np.stack([o[k] for o in s_obs]))
+        np.testing.assert_allclose(
+            ivf._next_obs[k][:100], np.stack([o[k] for o in s_next]), rtol=1e-5, atol=1e-6
+        )
+    state = {k: ivf._obs[k][:100] for k in ("observation", "achieved_goal")}
+    normed = venv.normalize_obs({**state, "desired_goal": ivf._goal[:100]})
+    assert not np.allclose(normed["observation"], ivf._obs["observation"][:100])
+    seen = {tuple(o["observation"]) for o in s_obs}
+    for c in clf_cb.classifiers:
+        for states, _ in (c.positive_examples(), c.negative_examples()):
+            assert {tuple(x) for x in states["observation"]} <= seen
+    assert clf_cb.n_rollouts == d.sum() > 3
 
 
 def _cat(parts, width):

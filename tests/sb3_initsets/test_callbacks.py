@@ -506,11 +506,13 @@ class _Log(gym.Wrapper):
         return out
 
 
-def test_callbacks_see_the_original_observations_under_vecnormalize():
+def _check_the_env_observations(normalize: bool) -> None:
     log = _Log(_rooms())
-    # clip_obs large: SB3 keeps only the normalized terminal observation, and un-normalizing a
-    # clipped one cannot give it back (for the replay buffer either)
-    venv = VecNormalize(DummyVecEnv([lambda: log]), norm_reward=False, clip_obs=1e6)
+    venv = DummyVecEnv([lambda: log])
+    if normalize:
+        # clip_obs large: SB3 keeps only the normalized terminal observation, and un-normalizing
+        # a clipped one cannot give it back (for the replay buffer either)
+        venv = VecNormalize(venv, norm_reward=False, clip_obs=1e6)
     model = _untrained(venv)
     ivf_cb = IVFCallback(time_aware=False)
     clf_cb = InitiationClassifierCallback(weighted=False, refit_every=10**6)
@@ -533,14 +535,23 @@ def test_callbacks_see_the_original_observations_under_vecnormalize():
         np.testing.assert_allclose(
             ivf._next_obs[k][:100], np.stack([o[k] for o in s_next]), rtol=1e-5, atol=1e-6
         )
-    state = {k: ivf._obs[k][:100] for k in ("observation", "achieved_goal")}
-    normed = venv.normalize_obs({**state, "desired_goal": ivf._goal[:100]})
-    assert not np.allclose(normed["observation"], ivf._obs["observation"][:100])
+    if normalize:  # what the model sees is not what the callbacks store
+        state = {k: ivf._obs[k][:100] for k in ("observation", "achieved_goal")}
+        normed = venv.normalize_obs({**state, "desired_goal": ivf._goal[:100]})
+        assert not np.allclose(normed["observation"], ivf._obs["observation"][:100])
     seen = {tuple(o["observation"]) for o in s_obs}
     for c in clf_cb.classifiers:
         for states, _ in (c.positive_examples(), c.negative_examples()):
             assert {tuple(x) for x in states["observation"]} <= seen
     assert clf_cb.n_rollouts == d.sum() > 3
+
+
+def test_callbacks_see_the_env_observations():
+    _check_the_env_observations(normalize=False)
+
+
+def test_callbacks_see_the_original_observations_under_vecnormalize():
+    _check_the_env_observations(normalize=True)
 
 
 def _cat(parts, width):
@@ -549,10 +560,13 @@ def _cat(parts, width):
 
 def test_classifier_callback_adds_each_finished_rollout_to_its_options_classifier():
     model = _random_td3(_two_point_masses(), replay_buffer_class=OptionReplayBuffer)
-    cb = InitiationClassifierCallback(weighted=False, refit_every=10**6)
+    cb = InitiationClassifierCallback(weighted=False, refit_every=4)
+    refits, refit = [], cb.refit
+    cb.refit = lambda: refits.append(cb.n_rollouts) or refit()
     model.learn(800, callback=cb)
     rb = model.replay_buffer
     T, d = rb.pos, rb.dones[: rb.pos].astype(bool)
+    assert refits == list(range(4, cb.n_rollouts + 1, 4))  # after every 4th finished rollout
     # every rollout that ended, in the order they ended (step, then env): its states, its
     # goal, its option and its outcome on its last step
     want = {
@@ -676,9 +690,8 @@ def test_refit_needs_the_ivf_built_and_predict_proba_the_classifiers():
     cb.init_callback(model)
     assert cb.ivf is None
     cb._dirty = {0}
-    with pytest.raises(
-        RuntimeError, match=re.escape("the IVF that weights the examples has not been built yet")
-    ):
+    msg = "the IVF that weights the examples has not been built yet"
+    with pytest.raises(RuntimeError, match="^" + re.escape(msg) + "$"):
         cb.refit()
     ivf_cb.init_callback(model)
     assert cb.ivf is ivf_cb.ivf is not None
@@ -904,3 +917,52 @@ def test_classifier_callback_checks_a_loaded_files_options_and_saves_again(tmp_p
         InitiationClassifierCallback(weighted=False, save_path=path).init_callback(
             _untrained(_rooms())
         )
+
+
+def test_classifier_callback_refuses_unknown_options_and_other_files(tmp_path):
+    env = _rooms()
+    model = _untrained(env)
+    cb = InitiationClassifierCallback(weighted=False)
+    cb.init_callback(model)
+    obs, _ = env.reset(options={"option": 0})
+    model._last_obs = {k: v[None] for k, v in obs.items()}
+    cb.update_locals({"infos": [{"is_success": True, "option": 4}], "dones": np.array([True])})
+    msg = (
+        "InitiationClassifierCallback: a rollout of option 4, but the callback knows 4 options; "
+        "call callback.add_option() when you add an option to the env"
+    )
+    with pytest.raises(ValueError, match="^" + re.escape(msg) + "$"):
+        cb.on_step()
+    # a file of another kind at save_path is refused, not read as classifiers
+    state, goal = option_spaces(env.observation_space, "test")
+    path = tmp_path / "ivf.pt"
+    IVF(state, goal, env.action_space).save(path)
+    with pytest.raises(
+        Exception, match=re.escape("not a sb3_initsets.InitiationClassifierCallback")
+    ):
+        InitiationClassifierCallback(weighted=False, save_path=path).init_callback(model)
+    msg = (
+        "InitiationClassifierCallback(weighted=True) needs ivf=: pass the IVFCallback (or an IVF) "
+        "whose values weight the examples (paper Eq. 1), or weighted=False"
+    )
+    with pytest.raises(ValueError, match="^" + re.escape(msg) + "$"):
+        InitiationClassifierCallback()
+    assert InitiationClassifierCallback(weighted=False, refit_every=1).refit_every == 1
+    assert InitiationClassifierCallback(weighted=False).verbose == 0
+    assert InitiationClassifierCallback(weighted=False, verbose=2).verbose == 2
+
+
+def test_time_left_needs_the_views_step_counts():
+    msg = (
+        "IVFCallback(time_aware=True) needs info['steps_left'] and info['horizon'] (the "
+        "OptionExecution view reports them); pass time_aware=False for an env without them"
+    )
+    cb = IVFCallback()
+    for info in ({"horizon": 5}, {"steps_left": 2}):
+        with pytest.raises(KeyError) as e:
+            cb._time_left([{"steps_left": 3, "horizon": 5}, info])
+        assert e.value.args == (msg,)
+    s, s_next = cb._time_left([{"steps_left": 3, "horizon": 5}, {"steps_left": 0, "horizon": 4}])
+    assert s.shape == s_next.shape == (2, 1)
+    np.testing.assert_allclose(s[:, 0], [4 / 5, 1 / 4])
+    np.testing.assert_allclose(s_next[:, 0], [3 / 5, 0.0])

@@ -157,8 +157,8 @@ def _main(args: argparse.Namespace) -> int:
     print(compare_runs(dirs, out / "compare"))
     print(f"per-run results in {out}/<method>-seed<k>/, comparison plots in {out}/compare/")
     print(
-        "The full results (7 methods x 5 seeds, 15 sweeps, presets cpu and cpu-rainbow) are in "
-        "docs/results.md."
+        "The full results (7 methods x 5 seeds, 25 sweeps with RainbowDQN, 15 and 25 with DQN) "
+        "are in docs/results.md."
     )
     return 0
 

@@ -286,3 +286,25 @@ def test_goal_image_becomes_an_extra_channel_in_the_models_layout() -> None:
             lambda a, g: a == g,
             goal_image=goal_image,
         )
+
+
+def test_act_on_takes_the_ivfs_calling_convention_and_her_none_relabels_nothing(
+    view, tmp_path
+) -> None:
+    p = policy(view, "dqn")
+    p.epsilon = 0.0  # greedy: both calls must give the same actions
+    rng = np.random.default_rng(5)
+    o = rng.random((9, 3), dtype=np.float32)
+    g = rng.random((9, 2))  # float64 goals, as the IVF's replay may hold them
+    ref = p.act({"observation": o, "desired_goal": g.astype(np.float32)})
+    np.testing.assert_array_equal(p.act_on({"observation": o, "achieved_goal": o[:, :2]}, g), ref)
+    np.testing.assert_array_equal(p.act_on(o, g), ref)
+    tr = make_traj([(1, 1), (2, 1), (3, 1), (3, 2)], (5, 5), terminated=False)
+    assert p.hindsight(tr) is not None  # "final": relabelled with (3, 2)
+    assert policy(view, "dqn", her="none").hindsight(tr) is None
+    # a file of another kind is refused, not read as a policy
+    from sb3_initsets.common.serialization import save
+
+    save(str(tmp_path / "other.initsets"), {"x": 1}, kind="sb3_initsets.IVF")
+    with pytest.raises(ValueError, match="sb3_initsets.IVF"):
+        p.load_state(str(tmp_path / "other.initsets"))

@@ -308,3 +308,38 @@ def test_act_on_takes_the_ivfs_calling_convention_and_her_none_relabels_nothing(
     save(str(tmp_path / "other.initsets"), {"x": 1}, kind="sb3_initsets.IVF")
     with pytest.raises(ValueError, match="sb3_initsets.IVF"):
         p.load_state(str(tmp_path / "other.initsets"))
+
+
+@pytest.mark.parametrize("agent", ["dqn", "rainbow"])
+def test_settings_reach_the_sb3_model(view, agent) -> None:
+    d = view.unwrapped
+    p = GoalPolicy(
+        view.observation_space,
+        view.action_space,
+        d.goal_reached,
+        agent=agent,
+        seed=4,
+        learning_starts=7,
+        buffer_size=333,
+        learning_rate=0.0123,
+        adam_eps=1e-3,
+        batch_size=17,
+        gamma=0.77,
+        net_arch=[8],
+    )
+    m = p.model
+    assert (m.learning_starts, m.batch_size, m.gamma, m.seed) == (7, 17, 0.77, 4)
+    assert m.replay_buffer.buffer_size == 333 and m.learning_rate == 0.0123
+    assert m.tau == 1.0  # hard copies, driven by appended transitions, not by SB3's schedule
+    assert m.target_update_interval == 2**31 - 1
+    opt = m.policy.optimizer
+    assert opt.param_groups[0]["eps"] == 1e-3 and opt.param_groups[0]["lr"] == 0.0123
+    # DQN explores by epsilon from 1.0; RainbowDQN by its noisy nets, with no epsilon
+    assert (p.epsilon, p.noisy) == ((1.0, False) if agent == "dqn" else (0.0, True))
+    if agent == "rainbow":  # the cpu-rainbow preset's policy: no noisy layers
+        assert policy(view, agent, noisy=False).noisy is False
+    for name in ("update_every", "target_update_transitions", "batch_size"):
+        with pytest.raises(ValueError, match=f"{name} must be >= 1, got 0"):
+            policy(view, agent, **{name: 0})
+    with pytest.raises(TypeError, match="continuous-action domains are for the skill-chaining"):
+        GoalPolicy(view.observation_space, gym.spaces.Box(-1, 1, (2,)), d.goal_reached, agent=agent)

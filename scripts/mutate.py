@@ -115,6 +115,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             T
             + "test_accuracy.py::test_recall_specificity_and_balanced_accuracy_count_the_scored_pairs",
             T + "test_accuracy.py::test_metrics_json_holds_the_rates_and_null_where_undefined",
+            T + "test_accuracy.py::test_rows_table_and_metrics_files_of_a_hand_made_result",
             T + "test_accuracy.py::test_same_seed_same_csv_and_resume",
         ],
     ),

@@ -384,3 +384,61 @@ def test_metrics_json_holds_the_rates_and_null_where_undefined(tmp_path) -> None
     assert j["overall_specificity"] == [pytest.approx(3 / 4), pytest.approx(1.0)]
     assert j["overall_balanced_accuracy"] == [None, pytest.approx((2 / 3 + 1) / 2)]
     assert j["overall_predicted_size"] == [pytest.approx(1 / 4), pytest.approx(2 / 4)]
+
+
+def test_rows_table_and_metrics_files_of_a_hand_made_result(tmp_path) -> None:
+    # found by mutation testing: table() and most of rows()/write_metrics were unchecked
+    from sb3_initsets.common.rundir import RunDir
+    from sb3_initsets.experiments.accuracy import AccuracyResult
+    from sb3_initsets.experiments.accuracy_result import write_metrics
+
+    # 2 episodes x 2 start states x 2 options; pair (1, 1) is not scored
+    X = np.array([[[1, 0], [0, 1]], [[1, 1], [1, 0]]], dtype=bool)
+    Y = np.array([[[1, 1], [0, 0]], [[0, 1], [1, 0]]], dtype=bool)
+    valid = np.array([[True, True], [True, False]])
+    cfg = AccuracyConfig(seed=7)
+    r = AccuracyResult(cfg, ["up", "down"], X, Y, valid=valid, train=[{"u": 1.0}, {"u": 2.0}])
+    rows = r.rows()
+    assert [(d["episode"], d["option"]) for d in rows] == [
+        (0, "up"),
+        (0, "down"),
+        (0, "all"),
+        (1, "up"),
+        (1, "down"),
+        (1, "all"),
+    ]
+    # episode 1: "up" scored on s0 0 and 1 (X = Y on s0 1 only), "down" on s0 0 only (X = Y)
+    last = {d["option"]: d for d in rows if d["episode"] == 1}
+    assert last["up"] == {
+        "episode": 1,
+        "option": "up",
+        "accuracy": 0.5,
+        "true_size": 0.5,
+        "predicted_size": 1.0,
+    }
+    assert last["down"]["accuracy"] == 1.0 and last["down"]["true_size"] == 1.0
+    assert last["all"]["accuracy"] == pytest.approx(2 / 3)
+    assert last["all"]["predicted_size"] == pytest.approx(1.0)
+    assert r.table().splitlines() == [
+        "option          accuracy  true size  predicted",
+        "up                 0.500      0.500      1.000",
+        "down               1.000      1.000      1.000",
+        "all                0.667      0.667      1.000",
+    ]
+    write_metrics(RunDir(tmp_path, {}, kind="test"), r)
+    j = json.loads((tmp_path / "metrics.json").read_text())
+    assert j["options"] == ["up", "down"] and j["episodes_done"] == 2 and j["scored_pairs"] == 3
+    assert j["config"]["seed"] == 7 and j["train"] == [{"u": 1.0}, {"u": 2.0}]
+    assert j["accuracy"] == [[1.0, 0.0], [0.5, 1.0]]
+    assert j["true_size"] == [[0.5, 1.0], [0.5, 1.0]]
+    assert j["predicted_size"] == [[0.5, 0.0], [1.0, 1.0]]
+    assert j["overall_accuracy"] == [pytest.approx(2 / 3), pytest.approx(2 / 3)]
+    assert j["overall_true_size"] == [pytest.approx(2 / 3), pytest.approx(2 / 3)]
+    with open(tmp_path / "metrics.csv", newline="") as f:
+        back = list(csv.DictReader(f))
+    assert [list(d) for d in back[:1]] == [
+        ["episode", "option", "accuracy", "true_size", "predicted_size"]
+    ]
+    assert [(d["episode"], d["option"], float(d["accuracy"])) for d in back] == [
+        (str(d["episode"]), d["option"], d["accuracy"]) for d in rows
+    ]

@@ -384,6 +384,7 @@ def test_metrics_json_holds_the_rates_and_null_where_undefined(tmp_path) -> None
     assert j["overall_specificity"] == [pytest.approx(3 / 4), pytest.approx(1.0)]
     assert j["overall_balanced_accuracy"] == [None, pytest.approx((2 / 3 + 1) / 2)]
     assert j["overall_predicted_size"] == [pytest.approx(1 / 4), pytest.approx(2 / 4)]
+    assert j["scored_pairs"] == 4  # no valid mask given: every (s0, option) pair is scored
 
 
 def test_rows_table_and_metrics_files_of_a_hand_made_result(tmp_path) -> None:
@@ -419,6 +420,9 @@ def test_rows_table_and_metrics_files_of_a_hand_made_result(tmp_path) -> None:
     assert last["down"]["accuracy"] == 1.0 and last["down"]["true_size"] == 1.0
     assert last["all"]["accuracy"] == pytest.approx(2 / 3)
     assert last["all"]["predicted_size"] == pytest.approx(1.0)
+    first = {d["option"]: d for d in rows if d["episode"] == 0}  # per option, not the overall
+    assert (first["up"]["predicted_size"], first["down"]["predicted_size"]) == (0.5, 0.0)
+    assert first["all"]["predicted_size"] == pytest.approx(1 / 3)
     assert r.table().splitlines() == [
         "option          accuracy  true size  predicted",
         "up                 0.500      0.500      1.000",

@@ -42,6 +42,19 @@ def _sgd(ivf: IVF) -> None:
     ivf.optimizer = torch.optim.SGD(ivf._online_params, lr=1.0)
 
 
+def _discrete_ivf(**kw) -> IVF:
+    """A small discrete-action IVF over the fixed batch's spaces (3-d states, 2-d goals)."""
+    return IVF(
+        spaces.Box(0, 1, (3,)),
+        spaces.Box(0, 1, (2,)),
+        spaces.Discrete(3),
+        batch_size=B,
+        buffer_size=N,
+        net_arch=(8,),
+        **kw,
+    )
+
+
 def _applied_gradient(ivf: IVF, before: list[torch.Tensor]) -> list[torch.Tensor]:
     return [b - p.detach() for b, p in zip(before, ivf._online_params)]
 
@@ -75,19 +88,7 @@ def _close(a: list[torch.Tensor], b: list[torch.Tensor]) -> bool:
 
 @pytest.mark.parametrize("loss_kind", ["mse", "bce"])
 def test_prioritized_ivf_gradient_is_the_importance_weighted_td_loss(loss_kind):
-    ivf = IVF(
-        spaces.Box(0, 1, (3,)),
-        spaces.Box(0, 1, (2,)),
-        spaces.Discrete(3),
-        gamma=0.9,
-        batch_size=B,
-        buffer_size=N,
-        net_arch=(8,),
-        prioritized=True,
-        beta=0.7,
-        loss=loss_kind,
-        seed=0,
-    )
+    ivf = _discrete_ivf(gamma=0.9, prioritized=True, beta=0.7, loss=loss_kind, seed=0)
     batch = _data(1)
     ivf.add(*batch)
     priorities = np.linspace(0.05, 2.0, N)  # far from uniform, so the weights matter
@@ -111,16 +112,7 @@ def test_prioritized_ivf_gradient_is_the_importance_weighted_td_loss(loss_kind):
 
 
 def test_uniform_ivf_gradient_is_the_unweighted_td_loss():
-    ivf = IVF(
-        spaces.Box(0, 1, (3,)),
-        spaces.Box(0, 1, (2,)),
-        spaces.Discrete(3),
-        gamma=0.8,
-        batch_size=B,
-        buffer_size=N,
-        net_arch=(8,),
-        seed=3,
-    )
+    ivf = _discrete_ivf(gamma=0.8, seed=3)
     batch = _data(2)
     ivf.add(*batch)
     online, target = copy.deepcopy(ivf.online), copy.deepcopy(ivf.target)
@@ -210,19 +202,7 @@ def test_several_updates_are_successive_adam_steps_with_a_soft_target():
     # of its own minibatch alone (gradients cleared in between), Adam applies it, and the
     # target follows the online network by tau after every step
     tau, lr = 0.3, 1e-2
-    ivf = IVF(
-        spaces.Box(0, 1, (3,)),
-        spaces.Box(0, 1, (2,)),
-        spaces.Discrete(3),
-        gamma=0.9,
-        batch_size=B,
-        buffer_size=N,
-        net_arch=(8,),
-        tau=tau,
-        learning_rate=lr,
-        loss="bce",
-        seed=5,
-    )
+    ivf = _discrete_ivf(gamma=0.9, tau=tau, learning_rate=lr, loss="bce", seed=5)
     batch = _data(4)
     ivf.add(*batch)
     online, target = copy.deepcopy(ivf.online), copy.deepcopy(ivf.target)

@@ -44,7 +44,7 @@ T, G = "tests/sb3_initsets/", "tests/gym_options/"
 MODULES: dict[str, tuple[str, list[str]]] = {
     "sum_tree": (
         "sb3_initsets/common/sum_tree.py",
-        [T + "test_prioritized_buffer.py", "tests/test_properties.py"],
+        [T + "test_sum_tree.py", T + "test_prioritized_buffer.py", "tests/test_properties.py"],
     ),
     "prioritized_buffer": (
         "sb3_initsets/common/prioritized_buffer.py",
@@ -128,6 +128,12 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "snapshots_minigrid": (
         "gym_options/snapshots/minigrid.py",
         [G + "test_domain.py", "tests/test_properties.py"],
+    ),
+    "snapshots_ale": ("gym_options/snapshots/ale.py", [G + "test_snapshots_ale.py"]),
+    "snapshots_mujoco": ("gym_options/snapshots/mujoco.py", [G + "test_snapshots_mujoco.py"]),
+    "snapshots_robosuite": (
+        "gym_options/snapshots/robosuite.py",
+        [G + "test_snapshots_robosuite.py"],
     ),
 }
 

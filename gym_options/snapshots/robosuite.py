@@ -25,7 +25,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 from gym_options.errors import require
@@ -56,9 +55,11 @@ class RobosuiteState:
 
 def robosuite_env(env: Any) -> Any:
     """The robosuite env inside ``env``: itself, ``env.unwrapped.sim_env`` or robosuite's GymWrapper."""
-    e = env.unwrapped if isinstance(env, gym.Env) else env
+    # gymnasium envs and robosuite's own wrappers (not gym.Envs, attributes forwarded by
+    # __getattr__: writing through one would set the wrapper's attribute) both unwrap
+    e = getattr(env, "unwrapped", env)
     for attr in ("sim_env", "env"):
-        if not hasattr(e, "sim") and hasattr(e, attr):
+        if "sim" not in getattr(e, "__dict__", {}) and hasattr(e, attr):
             e = getattr(e, attr)
     if not hasattr(e, "sim") or not hasattr(e, "robots"):
         raise TypeError(f"expected a robosuite env (with .sim and .robots), got {type(e).__name__}")

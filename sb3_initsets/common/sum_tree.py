@@ -70,7 +70,6 @@ class SumTree:
         # children of every node of level l, as rows: views of level l + 1
         self._sum_rows = [level.reshape(-1, self.branching) for level in self._sums[1:]]
         self._min_rows = [level.reshape(-1, self.branching) for level in self._mins[1:]]
-        self._child_ids = np.arange(self.branching)
 
     @property
     def total(self) -> float:

@@ -89,16 +89,16 @@ def test_include_rng_makes_sticky_replays_exact() -> None:
     env.reset(seed=3)
     actions = np.random.default_rng(3).integers(0, 18, 80)
     results = {}
-    for include_rng in (True, False):
-        backend = AleBackend(include_rng=include_rng)
+    for include_rng in (True, False, None):  # None: the default
+        backend = AleBackend() if include_rng is None else AleBackend(include_rng=include_rng)
         state = backend.capture(env)
         a = _play(env, actions)
         backend.restore(env, state)
         b = _play(env, actions)
         results[include_rng] = np.array_equal(a[1], b[1]) and np.array_equal(a[0], b[0])
         backend.restore(env, state)
-    # with the RNG the replay is exact; without it the sticky draws differ
-    assert results == {True: True, False: False}
+    # with the RNG the replay is exact; without it (the default) the sticky draws differ
+    assert results == {True: True, False: False, None: False}
 
 
 def test_errors(env: MontezumaRevengeEnv) -> None:
@@ -106,9 +106,18 @@ def test_errors(env: MontezumaRevengeEnv) -> None:
 
     backend = AleBackend()
     with pytest.raises(
-        TypeError, match=re.escape("AleBackend needs an env with `ale` and `frame_stack`")
+        TypeError,
+        match=re.escape(
+            "AleBackend needs an env with `ale` and `frame_stack` attributes, got CartPoleEnv"
+        ),
     ):
         backend.capture(gym.make("CartPole-v1"))
+
+    class OnlyAle(gym.Env):  # an ALE env without the frame stack this backend restores
+        ale = env.ale
+
+    with pytest.raises(TypeError, match="got OnlyAle"):
+        backend.capture(OnlyAle())
     with pytest.raises(TypeError, match=re.escape("AleBackend restores an AleState, got dict")):
         backend.restore(env, {})
     bad = AleState(env.ale.cloneState(), np.zeros((2, 84, 84), np.uint8))
@@ -117,3 +126,18 @@ def test_errors(env: MontezumaRevengeEnv) -> None:
         match=re.escape("snapshot frame stack has shape (2, 84, 84), this env's is (4, 84, 84)"),
     ):
         backend.restore(env, bad)
+
+
+def test_a_state_without_rgb_round_trips_without_it(env: MontezumaRevengeEnv) -> None:
+    state = AleBackend().capture(env)
+    back = AleState.from_bytes(state.to_bytes())
+    assert back.rgb is None
+    np.testing.assert_array_equal(back.frames, state.frames)
+
+
+def test_loading_without_ale_py_names_the_extra(monkeypatch) -> None:
+    from gym_options.errors import DependencyNotInstalled
+
+    monkeypatch.setitem(sys.modules, "ale_py", None)  # import ale_py now raises ImportError
+    with pytest.raises(DependencyNotInstalled, match=re.escape('pip install "initsets[atari]"')):
+        AleState.from_bytes(b"")

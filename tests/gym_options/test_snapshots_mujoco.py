@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import sys
 
 import gymnasium as gym
 import mujoco
@@ -166,3 +167,110 @@ def test_errors(sim) -> None:
     with pytest.raises(TypeError, match=re.escape("has no MuJoCo .model/.data")):
         MujocoBackend().capture(gym.make("CartPole-v1"))
     assert isinstance(capture_state(m, d, "physics"), MujocoState)
+
+
+# -- found by mutation testing (docs/testing.md) --------------------------------------------
+def test_a_smaller_spec_holds_only_its_components(sim) -> None:
+    m, d = sim
+    _run(m, d, 20, seed=0)
+    p = capture_state(m, d, "physics")
+    assert p.layout == (("qpos", 0, 15), ("qvel", 15, 28), ("act", 28, 29), ("history", 29, 29))
+    assert p.vector.size == 29
+    np.testing.assert_array_equal(p.qpos, d.qpos)
+    np.testing.assert_array_equal(p["act"], d.act)
+    t = capture_state(m, d, 1)  # the smallest mask: mjSTATE_TIME alone
+    assert t.names == ["time"] and t.time == d.time
+
+
+def test_spec_must_be_a_name_or_an_int_mask() -> None:
+    for bad in (True, 3.0, None):
+        with pytest.raises(
+            TypeError,
+            match=re.escape(
+                f"spec must be a name or an int mask of mujoco.mjtState bits, got {bad!r}"
+            ),
+        ):
+            MujocoBackend(spec=bad)
+    full = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+    with pytest.raises(
+        ValueError,
+        match=re.escape(
+            f"spec {full + 1} is not a mask of mujoco.mjtState bits (1..{full}, "
+            "e.g. mujoco.mjtState.mjSTATE_INTEGRATION)"
+        ),
+    ):
+        MujocoBackend(spec=full + 1)
+    assert MujocoBackend(spec=np.int64(1)).spec == 1
+
+
+def test_a_state_of_another_model_names_each_size_that_differs(sim) -> None:
+    m, d = sim
+    other = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><freejoint/><geom size='.1'/></body></worldbody></mujoco>"
+    )
+    # (this state's size, the other model's): nq 15 / 7, nv 13 / 6, 5 / 2 bodies of 6 forces,
+    # one actuator, weld and mocap body here and none there
+    diff = {
+        "qpos": (15, 7), "qvel": (13, 6), "act": (1, 0), "warmstart": (13, 6), "ctrl": (1, 0),
+        "qfrc_applied": (13, 6), "xfrc_applied": (30, 12), "eq_active": (1, 0),
+        "mocap_pos": (3, 0), "mocap_quat": (4, 0),
+    }  # fmt: skip
+    with pytest.raises(ValueError, match=re.escape(f"(state, model) differ: {diff}")):
+        restore_state(other, mujoco.MjData(other), capture_state(m, d))
+
+
+def _contact_forces(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    probe = mujoco.MjData(m)
+    mujoco.mj_setState(m, probe, capture_state(m, d).vector, mujoco.mjtState.mjSTATE_INTEGRATION)
+    mujoco.mj_forward(m, probe)
+    mujoco.mj_rnePostConstraint(m, probe)
+    return probe.cfrc_ext.copy()
+
+
+def test_contact_forces_are_recomputed_by_default_and_left_when_asked(sim) -> None:
+    m, d = sim
+    _run(m, d, 50, seed=0)  # the ball rests on the floor: contact forces are non-zero
+    s = capture_state(m, d)
+    _run(m, d, 30, seed=2)
+    mujoco.mj_rnePostConstraint(m, d)
+    stale = d.cfrc_ext.copy()
+    restore_state(m, d, s)
+    np.testing.assert_array_equal(d.cfrc_ext, _contact_forces(m, d))
+    assert not np.array_equal(d.cfrc_ext, stale) and np.abs(d.cfrc_ext).max() > 0
+
+    class Sim:  # an env exposing the pair, as gymnasium's MujocoEnv does
+        unwrapped = None
+
+    env = Sim()
+    env.unwrapped, env.model, env.data = env, m, d
+    _run(m, d, 30, seed=3)
+    mujoco.mj_rnePostConstraint(m, d)
+    stale = d.cfrc_ext.copy()
+    MujocoBackend(contact_forces=False).restore(env, s)
+    np.testing.assert_array_equal(d.cfrc_ext, stale)  # not recomputed
+    MujocoBackend().restore(env, s)
+    np.testing.assert_array_equal(d.cfrc_ext, _contact_forces(m, d))
+
+
+def test_an_env_needs_both_model_and_data(sim) -> None:
+    m, _ = sim
+
+    class ModelOnly(gym.Env):
+        model = m
+
+    with pytest.raises(
+        TypeError,
+        match=re.escape(
+            "ModelOnly has no MuJoCo .model/.data (MjModel/MjData); subclass MujocoBackend and "
+            "override model_data(env) for this simulator"
+        ),
+    ):
+        MujocoBackend().capture(ModelOnly())
+
+
+def test_a_missing_mujoco_names_the_extra(monkeypatch) -> None:
+    from gym_options.errors import DependencyNotInstalled
+
+    monkeypatch.setitem(sys.modules, "mujoco", None)
+    with pytest.raises(DependencyNotInstalled, match=re.escape('pip install "initsets[robotics]"')):
+        MujocoBackend()

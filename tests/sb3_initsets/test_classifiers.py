@@ -183,3 +183,232 @@ def test_positives_access_sampling_inside_the_region_and_refit_from_scratch():
     empty = InitiationClassifier(spaces.Box(-1, 1, (1,)), spaces.Box(-1, 1, (1,)), seed=0)
     with pytest.raises(ValueError, match=re.escape("no positive example has P(s in I_o) > 0.75")):
         empty.sample_positives(1, np.random.default_rng(0))
+
+
+# -- found by mutation testing (docs/testing.md) --------------------------------------------
+DICT = spaces.Dict(
+    {"pos": spaces.Box(-1, 1, (2,), np.float32), "img": spaces.Box(0, 255, (2, 3), np.uint8)}
+)
+
+
+def _dict_obs(n: int, seed: int = 0) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return {
+        "pos": rng.uniform(-1, 1, (n, 2)).astype(np.float32),
+        "img": rng.integers(0, 255, (n, 2, 3)).astype(np.uint8),
+    }
+
+
+def _line(n: int = 50) -> tuple[np.ndarray, np.ndarray]:
+    x = np.linspace(-1, 1, n, dtype=np.float32)[:, None]
+    return x, x[:, 0] > 0
+
+
+def test_constructor_checks_name_the_argument_and_quote_the_value():
+    with pytest.raises(
+        ValueError,
+        match=re.escape("reweight must be one of ['none', 'negatives', 'both'], got 'all'"),
+    ):
+        InitiationClassifier(BOX, BOX, reweight="all")
+    with pytest.raises(TypeError, match="goal_space must be a 1-D gymnasium Box"):
+        InitiationClassifier(BOX, spaces.Box(-1, 1, (2, 2)))
+    for name in ("epochs", "batch_size", "max_examples"):
+        for bad in (0, True, 2.5, "3"):
+            with pytest.raises(
+                ValueError, match=re.escape(f"{name} must be a positive int, got {bad!r}")
+            ):
+                InitiationClassifier(BOX, BOX, **{name: bad})
+    one = InitiationClassifier(BOX, BOX, epochs=1, batch_size=1, max_examples=1)
+    assert (one.epochs, one.batch_size, one.positives.capacity) == (1, 1, 1)
+
+
+def test_defaults_are_the_appendix_settings():
+    # appendix B.3: 3 epochs of minibatches of 128 per refit; Adam 1e-3 as the reference code
+    clf = InitiationClassifier(BOX, BOX)
+    assert (clf.epochs, clf.batch_size) == (3, 128)
+    assert clf.positives.capacity == clf.negatives.capacity == 10_000
+    assert clf.optimizer.param_groups[0]["lr"] == 1e-3
+    assert (clf.reweight, clf.balance) == ("none", True)
+
+
+def test_learning_rate_and_net_arch_reach_the_network_and_survive_a_reset():
+    clf = InitiationClassifier(BOX, BOX, learning_rate=0.05, net_arch=(7, 5), seed=0)
+    shapes = [tuple(p.shape) for p in clf.net.parameters()]
+    assert (7,) in shapes and (5, 7) in shapes and (128,) not in shapes
+    clf.reset_parameters()
+    assert [tuple(p.shape) for p in clf.net.parameters()] == shapes
+    assert clf.optimizer.param_groups[0]["lr"] == 0.05
+
+
+def test_a_seeded_fit_is_reproducible_minibatch_order_included():
+    x, y = _line(300)
+    preds = []
+    for _ in range(2):
+        clf = InitiationClassifier(BOX, BOX, seed=3, batch_size=16)
+        clf.add(x, np.zeros(1), y)
+        clf.fit()
+        preds.append(clf.predict_proba(x))
+    np.testing.assert_array_equal(preds[0], preds[1])
+    other = InitiationClassifier(BOX, BOX, seed=3, batch_size=16)
+    other.add(x, np.zeros(1), y)
+    other.rng = np.random.default_rng(4)  # same initial weights, another minibatch order
+    other.fit()
+    assert not np.array_equal(other.predict_proba(x), preds[0])
+
+
+def test_fit_takes_ceil_n_over_batch_size_steps_per_epoch_and_reports_its_numbers():
+    x, y = _line(50)
+    clf = InitiationClassifier(BOX, BOX, seed=0, epochs=2, batch_size=16)
+    clf.add(x, np.zeros(1), y)
+    out = clf.fit()
+    steps = {int(s["step"]) for s in clf.optimizer.state.values()}
+    assert steps == {2 * math.ceil(50 / 16)}
+    assert set(out) == {"loss", "accuracy", "n_positive", "n_negative"}
+    assert (out["n_positive"], out["n_negative"]) == (25.0, 25.0)
+    assert out["accuracy"] == pytest.approx(float((clf.predict(x) == y).mean()))
+    clf.fit()
+    clf.fit()
+    assert clf.n_fits == 3
+
+
+def test_one_full_batch_reports_the_loss_over_every_example():
+    # batch_size >= n: one minibatch per epoch holding all n examples, its loss taken before
+    # the step: the loss of the untouched network on all examples, weights and balance included
+    x = np.linspace(-1, 1, 9, dtype=np.float32)[:, None]
+    y = x[:, 0] > 0.5  # 2 positives, 7 negatives: balance weights 3.5 on positives
+    clf = InitiationClassifier(BOX, BOX, seed=0, epochs=1, batch_size=64)
+    clf.add(x, np.zeros(1), y)
+    with torch.no_grad():
+        logits = clf.net({"_": torch.as_tensor(x)}).squeeze(1)
+    w = torch.as_tensor(class_balance(y), dtype=torch.float32)
+    expected = weighted_bce(logits, torch.as_tensor(y), w).item()
+    assert clf.fit()["loss"] == pytest.approx(expected, rel=1e-6)
+
+
+def test_fitting_needs_both_classes_and_one_example_of_each_is_enough():
+    only_pos = InitiationClassifier(BOX, BOX)
+    only_pos.add(np.zeros((3, 1), np.float32), np.zeros(1), True)
+    only_neg = InitiationClassifier(BOX, BOX)
+    only_neg.add(np.zeros((3, 1), np.float32), np.zeros(1), False)
+    for clf in (only_pos, only_neg, InitiationClassifier(BOX, BOX)):
+        assert not clf.can_fit() and clf.fit() == {} and not clf.trained
+    both = InitiationClassifier(BOX, BOX)
+    both.add(np.array([[0.5], [-0.5]], np.float32), np.zeros(1), np.array([True, False]))
+    assert both.can_fit() and both.fit() != {} and both.trained
+
+
+def test_weighted_fit_without_a_value_function_says_how_to_give_one():
+    clf = InitiationClassifier(BOX, BOX, reweight="negatives")
+    clf.add(np.array([[0.5], [-0.5]], np.float32), np.zeros(1), np.array([True, False]))
+    with pytest.raises(ValueError, match=re.escape("fit(value_fn=ivf.value) (paper Eq. 1")):
+        clf.fit()
+
+
+def test_predictions_on_the_threshold_are_outside():
+    # before a fit P = n_positive / n: 1 of 2 gives exactly 0.5, 3 of 4 exactly 0.75
+    half = InitiationClassifier(BOX, BOX)
+    half.add(np.array([[0.1], [0.2]], np.float32), np.zeros(1), np.array([True, False]))
+    assert half.predict(np.zeros((2, 1), np.float32)).tolist() == [False, False]
+    three = InitiationClassifier(BOX, BOX)
+    three.add(np.zeros((4, 1), np.float32), np.zeros(1), np.array([True, True, True, False]))
+    assert len(three.positives_inside()[1]) == 0  # default threshold 0.75, P == 0.75
+    assert len(three.positives_inside(0.7)[1]) == 3
+    assert len(three.positives_inside(0.0)[1]) == 3 and len(three.positives_inside(1.0)[1]) == 0
+
+
+def test_a_single_positive_outside_the_region_is_not_returned():
+    clf = InitiationClassifier(BOX, BOX)  # 1 positive of 4: P = 0.25 everywhere before a fit
+    clf.add(np.array([[0.1], [0.2], [0.3], [0.4]], np.float32), np.zeros(1), [1, 0, 0, 0])
+    obs, goals = clf.positives_inside(0.5)
+    assert obs.shape == (0, 1) and goals.shape == (0, 1)
+    assert len(clf.positives_inside(0.2)[1]) == 1
+
+
+def test_dict_states_keep_their_keys_dtypes_and_checks():
+    clf = InitiationClassifier(DICT, BOX, seed=0)
+    obs = _dict_obs(6)
+    labels = np.array([1, 1, 1, 0, 0, 0], bool)
+    clf.add(obs, np.arange(6, dtype=np.float64)[:, None], labels)
+    for (o, g), rows in (
+        (clf.positive_examples(), slice(0, 3)),
+        (clf.negative_examples(), slice(3, 6)),
+    ):
+        assert set(o) == {"pos", "img"} and o["img"].dtype == np.uint8
+        np.testing.assert_array_equal(o["img"], obs["img"][rows])
+        np.testing.assert_array_equal(o["pos"], obs["pos"][rows])
+        assert g.dtype == np.float32 and g[:, 0].tolist() == list(range(6))[rows]
+    clf.fit()
+    inside, g = clf.positives_inside(0.0)
+    assert set(inside) == {"pos", "img"} and len(g) == len(inside["pos"]) == 3
+    with pytest.raises(
+        ValueError, match=re.escape("obs['img'] has shape (6, 3, 2), expected (N, 2, 3)")
+    ):
+        clf.predict({"pos": obs["pos"], "img": obs["img"].transpose(0, 2, 1)})
+    with pytest.raises(ValueError, match=re.escape("obs['pos'] has shape (6, 2), expected (N, 2)")):
+        clf.predict({"pos": obs["pos"], "img": obs["img"][:5]})  # rows disagree between keys
+
+
+def test_one_goal_is_broadcast_over_the_states_of_a_rollout():
+    space = spaces.Box(-1, 1, (2,), np.float32)
+    clf = InitiationClassifier(space, BOX)
+    clf.add_rollout(np.zeros((3, 2), np.float32), np.array([0.25]), True)
+    clf.add(np.zeros((2, 2), np.float32), np.array([-0.5]), False)
+    assert clf.positive_examples()[1].tolist() == [[0.25]] * 3
+    assert clf.negative_examples()[1].tolist() == [[-0.5]] * 2
+
+
+def test_the_ring_buffer_keeps_the_most_recent_across_wrap_arounds():
+    clf = InitiationClassifier(BOX, BOX, max_examples=5)
+    for start, n in ((0, 3), (3, 4), (7, 2)):
+        clf.add(np.arange(start, start + n, dtype=np.float32)[:, None], np.zeros(1), True)
+    assert sorted(clf.positive_examples()[0][:, 0].tolist()) == [4, 5, 6, 7, 8]
+
+
+def test_a_round_trip_keeps_non_default_settings_examples_and_refits_identically(tmp_path):
+    clf = InitiationClassifier(
+        DICT,
+        BOX,
+        reweight="both",
+        balance=False,
+        epochs=2,
+        batch_size=4,
+        max_examples=7,
+        learning_rate=0.01,
+        net_arch=(6,),
+        seed=5,
+    )
+    obs = _dict_obs(9)
+    clf.add(obs, np.linspace(0, 1, 9)[:, None], np.arange(9) % 3 == 0)
+    value_fn = lambda o, g: g[:, 0]  # noqa: E731
+    clf.fit(value_fn)
+    clf.save(tmp_path / "c.initsets")
+    back = InitiationClassifier.load(tmp_path / "c.initsets")
+    for attr in ("reweight", "balance", "epochs", "batch_size", "goal_dim"):
+        assert getattr(back, attr) == getattr(clf, attr), attr
+    assert back._kwargs == clf._kwargs and back.positives.capacity == 7
+    assert back.optimizer.param_groups[0]["lr"] == 0.01
+    for a, b in (
+        (clf.positive_examples(), back.positive_examples()),
+        (clf.negative_examples(), back.negative_examples()),
+    ):
+        for k in ("pos", "img"):
+            np.testing.assert_array_equal(a[0][k], b[0][k])
+        np.testing.assert_array_equal(a[1], b[1])
+    np.testing.assert_array_equal(
+        clf.example_weights(value_fn)[2], back.example_weights(value_fn)[2]
+    )
+    assert clf.fit(value_fn) == back.fit(value_fn)  # same rng, weights and optimizer state
+    np.testing.assert_array_equal(clf.predict_proba(obs), back.predict_proba(obs))
+    again = InitiationClassifier.from_state_dict(clf.state_dict())  # the default device
+    np.testing.assert_array_equal(again.predict_proba(obs), clf.predict_proba(obs))
+
+
+def test_loading_refuses_what_is_not_a_classifier(tmp_path):
+    from sb3_initsets.common.serialization import save
+
+    for bad in ({"format": "sb3_initsets.IVF/1"}, [1, 2], None):
+        with pytest.raises(ValueError, match=re.escape("not an InitiationClassifier state")):
+            InitiationClassifier.from_state_dict(bad)
+    save(tmp_path / "other.initsets", {"a": 1}, kind="sb3_initsets.IVF")
+    with pytest.raises(ValueError, match="InitiationClassifier"):
+        InitiationClassifier.load(tmp_path / "other.initsets")

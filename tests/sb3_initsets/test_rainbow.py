@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import doctest
 import re
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -459,3 +460,141 @@ def test_learns_cartpole() -> None:
         model, Monitor(gym.make("CartPole-v1")), n_eval_episodes=10, deterministic=True
     )
     assert mean_return >= 100.0
+
+
+# -- found by mutation testing of the whole module (make mutate MUTANTS=rainbow) ------------------
+class CaptureExcluded(KVWriter):
+    """Keeps each dumped record with the outputs it is excluded from."""
+
+    def __init__(self) -> None:
+        self.records: list[tuple[dict[str, Any], dict[str, Any]]] = []
+
+    def write(self, key_values, key_excluded, step: int = 0) -> None:
+        self.records.append((dict(key_values), dict(key_excluded)))
+
+
+def _filled(**kw: Any) -> RainbowDQN:
+    """A tiny model whose replay holds 100 CartPole steps (learn: no gradient step yet)."""
+    cfg = {**TINY, "learning_starts": 1_000, **kw}
+    model = RainbowDQN("MlpPolicy", "CartPole-v1", seed=0, **cfg)
+    model.learn(100)
+    return model
+
+
+def test_row_offsets_are_each_rows_first_flat_index_and_cached() -> None:
+    rr = sb3_initsets.rainbow.rainbow
+    rr._ROW_OFFSETS.clear()  # computed here, not read from a cache the suite filled
+    cpu = th.device("cpu")
+    off = rr._row_offsets(5, 3, cpu)
+    assert off.shape == (5, 1) and off.dtype == th.long
+    assert off.view(-1).tolist() == [0, 3, 6, 9, 12]
+    assert rr._row_offsets(5, 3, cpu) is off  # one tensor per (rows, width, device)
+
+
+def test_the_target_network_follows_every_target_update_interval_over_n_envs_calls() -> None:
+    for interval, n_envs, every in ((4, 1, 4), (5, 2, 2), (1, 1, 1), (3, 4, 1)):
+        env = make_vec_env("CartPole-v1", n_envs=n_envs, seed=0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # n_envs > interval warns, as in SB3
+            model = RainbowDQN(
+                "MlpPolicy", env, target_update_interval=interval, tau=1.0, **PLAIN_DQN,
+                policy_kwargs=dict(net_arch=[8]),
+            )  # fmt: skip
+        model._setup_learn(10)
+        copied = []
+        for _ in range(2 * every + 1):
+            with th.no_grad():
+                for p in model.q_net.parameters():
+                    p.add_(1.0)
+            model._on_step()
+            same = all(
+                th.equal(p, q)
+                for p, q in zip(model.q_net.parameters(), model.q_net_target.parameters())
+            )
+            copied.append(same)
+        want = [(k + 1) % every == 0 for k in range(2 * every + 1)]
+        assert copied == want, (interval, n_envs)
+
+
+def test_predict_is_epsilon_greedy_by_default_for_every_observation_shape() -> None:
+    model = RainbowDQN("MlpPolicy", "CartPole-v1", seed=0, **TINY, **PLAIN_DQN)
+    obs = np.random.default_rng(0).normal(size=(200, 4)).astype(np.float32)
+    greedy = model.predict(obs, deterministic=True)[0]
+    model.exploration_rate = 0.0
+    np.testing.assert_array_equal(model.predict(obs)[0], greedy)  # no exploration: greedy
+    model.exploration_rate = 1.0
+    np.random.seed(0)  # noqa: NPY002
+    explored = model.predict(obs)[0]  # the default is not deterministic
+    assert explored.shape == (200,) and 60 < (explored != greedy).sum() < 140
+    single = model.predict(obs[0])[0]
+    assert single.shape == () and int(single) in (0, 1)
+    dict_model = RainbowDQN("MultiInputPolicy", GoalImageEnv(), seed=0, **TINY, **PLAIN_DQN)
+    dict_model.exploration_rate = 1.0
+    batch = {"image": np.zeros((3, 36, 36, 1), np.uint8), "goal": np.zeros((3, 2), np.float32)}
+    assert dict_model.predict(batch)[0].shape == (3,)
+
+
+def test_train_logs_its_update_count_loss_and_beta_and_keeps_them_off_tensorboard() -> None:
+    model = _filled(**ALL_ON)
+    capture = CaptureExcluded()
+    model.set_logger(Logger(None, [capture]))
+    model.train(3, batch_size=8)
+    model.train(2, batch_size=8)
+    model.logger.dump(0)
+    values, excluded = capture.records[-1]
+    assert model._n_updates == 5 and values["train/n_updates"] == 5
+    assert excluded["train/n_updates"] == ("tensorboard",)
+    assert np.isfinite(values["train/loss"]) and values["train/prioritized_beta"] == pytest.approx(
+        model.beta_schedule(model._current_progress_remaining)
+    )
+    model.train(0, batch_size=8)  # no step: the loss is undefined, not an error
+    model.logger.dump(0)
+    values, _ = capture.records[-1]
+    assert np.isnan(values["train/loss"]) and values["train/n_updates"] == 5
+
+
+def test_train_puts_the_network_in_training_mode() -> None:
+    model = _filled(**ALL_ON)
+    model.predict(np.zeros((2, 4), np.float32), deterministic=True)  # leaves it in eval mode
+    assert not model.q_net.training
+    model.train(1, batch_size=8)
+    assert model.q_net.training
+
+
+@pytest.mark.parametrize("prioritized", [False, True])
+def test_train_samples_with_the_vecnormalize_statistics_and_the_annealed_beta(prioritized) -> None:
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    env = VecNormalize(make_vec_env("CartPole-v1", n_envs=1, seed=0))
+    model = RainbowDQN(
+        "MlpPolicy",
+        env,
+        seed=0,
+        **{**TINY, "learning_starts": 1_000},
+        prioritized_replay=prioritized,
+    )
+    model.learn(100)
+    seen = []
+    sample = model.replay_buffer.sample
+
+    def spy(batch_size, env=None, **kw):
+        seen.append((env, kw))
+        return sample(batch_size, env=env, **kw)
+
+    model.replay_buffer.sample = spy
+    model.train(1, batch_size=8)
+    assert seen[0][0] is env and model._vec_normalize_env is env
+    if prioritized:
+        assert seen[0][1] == {"beta": model.beta_schedule(model._current_progress_remaining)}
+
+
+def test_a_saved_model_pickles_no_network_or_parameter_list(tmp_path) -> None:
+    import json
+    import zipfile
+
+    model = RainbowDQN("MlpPolicy", "CartPole-v1", seed=0, **TINY)
+    model.save(tmp_path / "m.zip")
+    with zipfile.ZipFile(tmp_path / "m.zip") as z:
+        data = json.loads(z.read("data"))
+    assert not {"q_net", "q_net_target", "_online_parameters"} & set(data)
+    assert "policy" not in data  # saved as policy.pth, not pickled

@@ -598,3 +598,235 @@ def test_a_saved_model_pickles_no_network_or_parameter_list(tmp_path) -> None:
         data = json.loads(z.read("data"))
     assert not {"q_net", "q_net_target", "_online_parameters"} & set(data)
     assert "policy" not in data  # saved as policy.pth, not pickled
+
+
+def test_defaults_are_the_documented_table_3_and_rainbow_settings() -> None:
+    model = RainbowDQN("MlpPolicy", "CartPole-v1", _init_setup_model=False)
+    assert (model.learning_rate, model.buffer_size, model.learning_starts) == (1e-4, 300_000, 1024)
+    assert (model.batch_size, model.tau, model.gamma, model.gradient_steps) == (32, 1.0, 0.99, 1)
+    assert (model.n_steps, model.target_update_interval, model.max_grad_norm) == (3, 8000, 10.0)
+    assert model.train_freq == 4 and model.exploration_fraction == 0.1
+    assert (model.prioritized_replay, model.prioritized_replay_alpha) == (True, 0.5)
+    assert (model.prioritized_replay_beta0, model.prioritized_replay_eps) == (0.4, 1e-6)
+    assert (model.double_q, model.dueling, model.distributional, model.noisy) == (True,) * 4
+    assert (model.n_atoms, model.v_min, model.v_max, model.noisy_std) == (51, -10.0, 10.0, 0.5)
+    assert model.policy_kwargs["optimizer_kwargs"] == {"fused": True}
+
+
+def test_architecture_settings_reach_the_networks_and_the_buffer() -> None:
+    model = RainbowDQN(
+        "MlpPolicy", "CartPole-v1", n_atoms=11, v_min=-3.0, v_max=5.0, noisy_std=0.3,
+        dueling=False, n_steps=4, gamma=0.9, prioritized_replay_alpha=0.7,
+        prioritized_replay_beta0=0.2, prioritized_replay_eps=1e-3, buffer_size=500,
+        policy_kwargs=dict(net_arch=[8]),
+    )  # fmt: skip
+    for net in (model.q_net, model.q_net_target):
+        assert (net.n_atoms, net.v_min, net.v_max, net.noisy_std, net.dueling) == (
+            11, -3.0, 5.0, 0.3, False,
+        )  # fmt: skip
+        assert net.support.tolist() == pytest.approx(np.linspace(-3, 5, 11).tolist())
+    buf = model.replay_buffer
+    assert (buf.n_steps, buf.gamma, buf.alpha, buf.beta, buf.eps) == (4, 0.9, 0.7, 0.2, 1e-3)
+    assert model.beta_schedule(1.0) == 0.2 and model.beta_schedule(0.0) == 1.0
+
+
+def test_each_setting_check_quotes_the_value_and_accepts_its_ends() -> None:
+    bad = {
+        "gamma": (1.5, "RainbowDQN gamma must be in [0, 1], got 1.5"),
+        "prioritized_replay_alpha": (-0.1, "prioritized_replay_alpha must be >= 0, got -0.1"),
+        "prioritized_replay_beta0": (-0.5, "prioritized_replay_beta0 must be in [0, 1], got -0.5"),
+        "prioritized_replay_eps": (0.0, "prioritized_replay_eps must be > 0, got 0.0"),
+        "target_update_interval": (0, "target_update_interval must be an integer >= 1, got 0"),
+        "n_atoms": (1, "n_atoms must be an integer >= 2, got 1"),
+        "exploration_initial_eps": (1.5, "exploration_initial_eps must be in [0, 1], got 1.5"),
+        "exploration_final_eps": (-1.0, "exploration_final_eps must be in [0, 1], got -1.0"),
+        "n_steps": (True, "RainbowDQN n_steps must be an integer >= 1, got True"),
+    }
+    for name, (value, message) in bad.items():
+        with pytest.raises(ValueError, match=re.escape(message)):
+            RainbowDQN("MlpPolicy", "CartPole-v1", _init_setup_model=False, **{name: value})
+    for name, value in (("target_update_interval", 2.0), ("n_atoms", 5.0), ("n_steps", 2.0)):
+        with pytest.raises(ValueError, match=re.escape(f"got {value!r}")):
+            RainbowDQN("MlpPolicy", "CartPole-v1", _init_setup_model=False, **{name: value})
+    ends = dict(
+        gamma=0.0, prioritized_replay_alpha=0.0, prioritized_replay_beta0=1.0,
+        target_update_interval=1, n_atoms=2, exploration_initial_eps=1.0,
+        exploration_final_eps=0.0, n_steps=1,
+    )  # fmt: skip
+    RainbowDQN("MlpPolicy", "CartPole-v1", _init_setup_model=False, **ends)
+    RainbowDQN(
+        "MlpPolicy", "CartPole-v1", _init_setup_model=False, gamma=1.0, prioritized_replay_beta0=0.0
+    )
+    # without C51 its atoms and bounds are not looked at
+    RainbowDQN(
+        "MlpPolicy",
+        "CartPole-v1",
+        _init_setup_model=False,
+        distributional=False,
+        n_atoms=1,
+        v_min=1.0,
+        v_max=0.0,
+    )
+
+
+def test_base_class_arguments_reach_sb3(tmp_path) -> None:
+    model = RainbowDQN(
+        "MlpPolicy", "CartPole-v1", _init_setup_model=False, gradient_steps=3,
+        stats_window_size=7, tensorboard_log=str(tmp_path), verbose=1, seed=11,
+        max_grad_norm=0.5, train_freq=6, batch_size=9, tau=0.3,
+    )  # fmt: skip
+    assert (model.gradient_steps, model._stats_window_size, model.tensorboard_log) == (
+        3, 7, str(tmp_path),
+    )  # fmt: skip
+    assert (model.verbose, model.seed, model.max_grad_norm) == (1, 11, 0.5)
+    assert (model.train_freq, model.batch_size, model.tau) == (6, 9, 0.3)
+    assert model.exploration_rate == 0.0 and model._n_calls == 0
+
+
+def test_a_seeded_model_builds_the_same_networks() -> None:
+    a, b = (RainbowDQN("MlpPolicy", "CartPole-v1", seed=3, **TINY) for _ in range(2))
+    for p, q in zip(a.q_net.parameters(), b.q_net.parameters()):
+        assert th.equal(p, q)
+    c = RainbowDQN("MlpPolicy", "CartPole-v1", seed=4, **TINY)
+    assert not all(th.equal(p, q) for p, q in zip(a.q_net.parameters(), c.q_net.parameters()))
+
+
+def test_fused_adam_only_when_the_user_chose_no_optimizer_settings() -> None:
+    default = RainbowDQN("MlpPolicy", "CartPole-v1", **TINY)
+    assert default.policy.optimizer.defaults["fused"] is True
+    own = {**TINY["policy_kwargs"], "optimizer_kwargs": {"eps": 1e-5}}
+    mine = RainbowDQN("MlpPolicy", "CartPole-v1", **{**TINY, "policy_kwargs": own})
+    assert mine.policy_kwargs["optimizer_kwargs"] == {"eps": 1e-5}
+    assert (
+        mine.policy.optimizer.defaults["eps"] == 1e-5
+        and not mine.policy.optimizer.defaults["fused"]
+    )
+    sgd = {**TINY["policy_kwargs"], "optimizer_class": th.optim.SGD}
+    plain = RainbowDQN("MlpPolicy", "CartPole-v1", **{**TINY, "policy_kwargs": sgd})
+    assert isinstance(plain.policy.optimizer, th.optim.SGD)
+    assert "optimizer_kwargs" not in plain.policy_kwargs
+
+
+def test_messages_name_everything_given_twice_or_unknown() -> None:
+    with pytest.raises(
+        ValueError,
+        match=re.escape("Set dueling, noisy as RainbowDQN arguments, not in policy_kwargs"),
+    ):
+        RainbowDQN("MlpPolicy", "CartPole-v1", policy_kwargs=dict(dueling=False, noisy=False))
+    with pytest.raises(
+        ValueError,
+        match=re.escape(
+            "Set gamma, n_steps through RainbowDQN (n_steps, gamma, prioritized_replay, "
+            "prioritized_replay_alpha/_beta0/_eps), not replay_buffer_kwargs; "
+        ),
+    ):
+        RainbowDQN("MlpPolicy", "CartPole-v1", replay_buffer_kwargs=dict(n_steps=5, gamma=0.5))
+    names = "['CnnPolicy', 'MlpPolicy', 'MultiInputPolicy']"
+    with pytest.raises(ValueError, match=re.escape(f"expected one of {names}.") + "$"):
+        RainbowDQN("Foo", "CartPole-v1")  # nothing close: no hint
+
+
+def test_other_buffers_are_refused_with_n_steps_or_priorities_and_say_what_to_do() -> None:
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    for n_steps, prioritized in ((2, False), (1, True), (3, False)):
+        with pytest.raises(
+            NotImplementedError,
+            match=re.escape(
+                f"RainbowDQN supports replay_buffer_class=ReplayBuffer only with n_steps=1 and "
+                f"prioritized_replay=False (got n_steps={n_steps}, prioritized_replay={prioritized}): "
+                "ReplayBuffer computes neither n-step returns nor priorities. Pass n_steps=1, "
+                "prioritized_replay=False, or leave replay_buffer_class=None to use "
+                "DictPrioritizedReplayBuffer / PrioritizedReplayBuffer."
+            ),
+        ):
+            RainbowDQN(
+                "MlpPolicy", "CartPole-v1", replay_buffer_class=ReplayBuffer, n_steps=n_steps,
+                prioritized_replay=prioritized, **TINY,
+            )  # fmt: skip
+    env = BitFlippingEnv(n_bits=4, continuous=False)
+    with pytest.raises(
+        NotImplementedError,
+        match=re.escape(
+            "HER relabels desired goals when a batch is sampled, so an n-step window would need "
+            "every reward recomputed and cut where the new goal is reached, and a stored "
+            "priority would describe the original goal, not the relabelled one"
+        ),
+    ):
+        RainbowDQN("MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, **TINY)
+    model = RainbowDQN(
+        "MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, n_steps=1,
+        prioritized_replay=False, _init_setup_model=False, **TINY,
+    )  # fmt: skip
+    model.env = None
+    with pytest.raises(
+        ValueError,
+        match=re.escape("RainbowDQN needs an environment to build a HerReplayBuffer, got env=None"),
+    ):
+        model._make_replay_buffer()
+
+
+@pytest.mark.parametrize(
+    ("n_envs", "interval", "warns"), [(4, 2, True), (2, 1, True), (2, 2, False), (2, 100, False)]
+)
+def test_more_envs_than_the_target_interval_warns_as_in_sb3(n_envs, interval, warns) -> None:
+    env = make_vec_env("CartPole-v1", n_envs=n_envs, seed=0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        RainbowDQN("MlpPolicy", env, target_update_interval=interval, **PLAIN_DQN)
+    messages = [str(w.message) for w in caught if "target network" in str(w.message)]
+    if warns:
+        assert messages == [
+            "The number of environments used is greater than the target network update "
+            f"interval ({n_envs} > {interval}), therefore the target network will be updated "
+            f"after each call to env.step() which corresponds to {n_envs} steps."
+        ]
+    else:
+        assert messages == []
+
+
+def test_learn_passes_its_arguments_to_sb3(tmp_path, monkeypatch) -> None:
+    from stable_baselines3.common import base_class
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Count(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.steps = 0
+
+        def _on_step(self) -> bool:
+            self.steps += 1
+            return True
+
+    bars = []
+
+    class Bar(BaseCallback):  # stands in for SB3's progress bar
+        def __init__(self) -> None:
+            super().__init__()
+            bars.append(self)
+
+        def _on_step(self) -> bool:
+            return True
+
+    monkeypatch.setattr(base_class, "ProgressBarCallback", Bar)
+    model = RainbowDQN("MlpPolicy", "CartPole-v1", seed=0, tensorboard_log=str(tmp_path), **TINY)
+    count = Count()
+    model.learn(50, callback=count, progress_bar=True)
+    assert count.steps == 50 and len(bars) == 1
+    model.learn(30)  # resets the step count by default, as SB3 does
+    assert model.num_timesteps == 30 and len(bars) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["RainbowDQN_1", "RainbowDQN_2"]
+
+
+def test_logs_every_fourth_episode_and_the_exploration_rate() -> None:
+    model = RainbowDQN(
+        "MlpPolicy", "CartPole-v1", seed=0, **{**TINY, "learning_starts": 10_000}, **PLAIN_DQN
+    )
+    capture = Capture()
+    model.set_logger(Logger(None, [capture]))
+    model.learn(400)  # CartPole episodes under a random policy: about 20 steps each
+    episodes = [r["time/episodes"] for r in capture.records if "time/episodes" in r]
+    assert len(episodes) >= 3 and all(e % 4 == 0 for e in episodes)
+    # epsilon reaches its final 0.05 after 10% of the 400 steps, before the first dump
+    rates = [r["rollout/exploration_rate"] for r in capture.records]
+    assert len(rates) == len(capture.records) and rates == pytest.approx([0.05] * len(rates))

@@ -401,6 +401,8 @@ def test_a_round_trip_keeps_non_default_settings_examples_and_refits_identically
     np.testing.assert_array_equal(clf.predict_proba(obs), back.predict_proba(obs))
     again = InitiationClassifier.from_state_dict(clf.state_dict())  # the default device
     np.testing.assert_array_equal(again.predict_proba(obs), clf.predict_proba(obs))
+    balanced = InitiationClassifier.from_state_dict(InitiationClassifier(BOX, BOX).state_dict())
+    assert balanced.balance is True and balanced.reweight == "none"  # the defaults, kept too
 
 
 def test_loading_refuses_what_is_not_a_classifier(tmp_path):

@@ -88,7 +88,11 @@ def test_prefix_search_flattens_its_targets_and_serves_a_one_leaf_tree():
     assert tree.find_prefix_sum(np.array([[0.5], [3.9]])).tolist() == [0, 2]
     one = SumTree(1)
     one.update(np.array([0]), 2.0)
-    assert one.find_prefix_sum(np.array([0.2, 1.7, 1.9])).tolist() == [0, 0, 0]
+    found = one.find_prefix_sum(np.array([0.2, 1.7, 1.9]))
+    assert found.tolist() == [0, 0, 0] and found.dtype == np.int64  # indices, on every path
+    small = SumTree(4)  # a total below 1 is still a total
+    small.update(np.arange(4), np.array([0.1, 0.0, 0.2, 0.0]))
+    assert small.find_prefix_sum(np.array([0.05, 0.15])).tolist() == [0, 2]
 
 
 def test_scalar_empty_and_one_leaf_updates():

@@ -102,7 +102,13 @@ def test_restore_through_a_robosuite_wrapper_reaches_the_env_itself(env: DoorEnv
 
     env.reset(options={"start_state": 0})
     rs = robosuite_env(env)
-    for wrapped in (Wrapper(rs), Wrapper(Wrapper(rs)), rs, gym.wrappers.TimeLimit(env, 50)):
+
+    class Holder:  # any object keeping the env as .env, without forwarding
+        def __init__(self, inner) -> None:
+            self.env = inner
+
+    wrappers = (Wrapper(rs), Wrapper(Wrapper(rs)), rs, gym.wrappers.TimeLimit(env, 50), Holder(rs))
+    for wrapped in wrappers:
         assert robosuite_env(wrapped) is rs
     backend = RobosuiteBackend()
     state = backend.capture(Wrapper(rs))

@@ -561,17 +561,20 @@ def test_train_puts_the_network_in_training_mode() -> None:
     assert model.q_net.training
 
 
-@pytest.mark.parametrize("prioritized", [False, True])
+@pytest.mark.parametrize("prioritized", [False, True, "sb3"])
 def test_train_samples_with_the_vecnormalize_statistics_and_the_annealed_beta(prioritized) -> None:
+    from stable_baselines3.common.buffers import ReplayBuffer
     from stable_baselines3.common.vec_env import VecNormalize
 
     env = VecNormalize(make_vec_env("CartPole-v1", n_envs=1, seed=0))
+    sb3 = prioritized == "sb3"  # SB3's own buffer, one-step and uniform
     model = RainbowDQN(
         "MlpPolicy",
         env,
         seed=0,
         **{**TINY, "learning_starts": 1_000},
-        prioritized_replay=prioritized,
+        prioritized_replay=prioritized is True,
+        **(dict(replay_buffer_class=ReplayBuffer, n_steps=1) if sb3 else {}),
     )
     model.learn(100)
     seen = []
@@ -584,8 +587,9 @@ def test_train_samples_with_the_vecnormalize_statistics_and_the_annealed_beta(pr
     model.replay_buffer.sample = spy
     model.train(1, batch_size=8)
     assert seen[0][0] is env and model._vec_normalize_env is env
-    if prioritized:
+    if prioritized is True:
         assert seen[0][1] == {"beta": model.beta_schedule(model._current_progress_remaining)}
+    assert isinstance(model.replay_buffer, ReplayBuffer if sb3 else PrioritizedReplayBuffer)
 
 
 def test_a_saved_model_pickles_no_network_or_parameter_list(tmp_path) -> None:
@@ -610,6 +614,7 @@ def test_defaults_are_the_documented_table_3_and_rainbow_settings() -> None:
     assert (model.prioritized_replay_beta0, model.prioritized_replay_eps) == (0.4, 1e-6)
     assert (model.double_q, model.dueling, model.distributional, model.noisy) == (True,) * 4
     assert (model.n_atoms, model.v_min, model.v_max, model.noisy_std) == (51, -10.0, 10.0, 0.5)
+    assert model._stats_window_size == 100
     assert model.policy_kwargs["optimizer_kwargs"] == {"fused": True}
 
 
@@ -830,3 +835,12 @@ def test_logs_every_fourth_episode_and_the_exploration_rate() -> None:
     # epsilon reaches its final 0.05 after 10% of the 400 steps, before the first dump
     rates = [r["rollout/exploration_rate"] for r in capture.records]
     assert len(rates) == len(capture.records) and rates == pytest.approx([0.05] * len(rates))
+
+
+def test_the_projection_keeps_the_precision_of_its_input() -> None:
+    support = th.linspace(-1.0, 1.0, 5, dtype=th.float64)
+    probs = th.full((2, 5), 0.2, dtype=th.float64)
+    rewards, dones = th.tensor([[0.1], [0.3]], dtype=th.float64), th.zeros(2, 1, dtype=th.float64)
+    out = categorical_projection(probs, rewards, dones, 0.9, support)
+    assert out.dtype == th.float64
+    th.testing.assert_close(out.sum(1), th.ones(2, dtype=th.float64), rtol=0, atol=1e-12)

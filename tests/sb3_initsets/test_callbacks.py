@@ -966,3 +966,49 @@ def test_time_left_needs_the_views_step_counts():
     assert s.shape == s_next.shape == (2, 1)
     np.testing.assert_allclose(s[:, 0], [4 / 5, 1 / 4])
     np.testing.assert_allclose(s_next[:, 0], [3 / 5, 0.0])
+
+
+def test_a_schedule_without_gradient_steps_counts_one_per_call():
+    from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
+
+    from sb3_initsets.callbacks import half_the_models_rate
+
+    class Schedule:  # a train_freq but no gradient_steps attribute: one step per call
+        train_freq = TrainFreq(4, TrainFrequencyUnit.STEP)
+
+    assert half_the_models_rate(Schedule(), 3) == 24  # 2 * 3 / (1 / 4)
+
+
+def test_saving_creates_the_folders_of_the_path(tmp_path):
+    env = _rooms()
+    model = _untrained(env)
+    ivf_cb = IVFCallback(gradient_steps=1)
+    clf_cb = InitiationClassifierCallback(weighted=False)
+    model.learn(20, callback=[ivf_cb, clf_cb])
+    ivf_cb.save(tmp_path / "a" / "b" / "ivf.initsets")
+    clf_cb.save(tmp_path / "c" / "d" / "classifiers.initsets")
+    assert IVF.load(tmp_path / "a" / "b" / "ivf.initsets").size == ivf_cb.ivf.size == 20
+    assert (tmp_path / "c" / "d" / "classifiers.initsets").stat().st_size > 0
+    with pytest.raises(
+        RuntimeError, match=re.escape("IVFCallback has no IVF yet: it is built when learn() starts")
+    ):
+        IVFCallback().save(tmp_path / "x")
+
+
+def test_ivf_callback_accepts_one_and_keeps_its_verbosity():
+    cb = IVFCallback(train_freq=1, gradient_steps=1)
+    assert (cb.train_freq, cb.gradient_steps, cb.verbose) == (1, 1, 0)  # quiet by default
+    assert IVFCallback(verbose=2).verbose == 2
+
+
+def test_spaces_that_cannot_be_compared_are_compared_by_repr():
+    from sb3_initsets.callbacks import _same_space
+
+    class Odd(spaces.Box):  # a space whose == raises
+        def __eq__(self, other):
+            raise RuntimeError("cannot compare")
+
+        __hash__ = spaces.Box.__hash__
+
+    a, b, c = (Odd(0, 1, shape, np.float32) for shape in ((2,), (2,), (3,)))
+    assert _same_space(a, b) and not _same_space(a, c)

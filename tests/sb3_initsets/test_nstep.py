@@ -85,33 +85,35 @@ def _rows(ivf, k=None):
     return cat(ivf._obs), cat(ivf._next_obs), ivf._cumulant[:k], ivf._done[:k]
 
 
-def test_ivf_callback_stores_the_n_step_rows_of_its_1_step_stream() -> None:
+@pytest.mark.parametrize("n", [2, 5])  # 2: the shortest window that is not TD(0)
+def test_ivf_callback_stores_the_n_step_rows_of_its_1_step_stream(n: int) -> None:
     env = gym.make("InitSet-FourRooms-Symbolic-v0", horizon=6, sampler="uniform")
     model = DQN("MultiInputPolicy", env, learning_starts=1000, seed=0)
-    one, five = IVFCallback(), IVFCallback(n_step=5)
-    model.learn(1500, callback=[one, five])
+    one, multi = IVFCallback(), IVFCallback(n_step=n)
+    model.learn(1500, callback=[one, multi])
     s, ns, c, d = _rows(one.ivf)  # one env: the replay is the stream, in order
     want, start = [], 0
     for k in np.flatnonzero(d == 1):  # horizon cut-offs are done too (horizon_is_failure)
         for t in range(start, k + 1):
-            j = min(t + 5, k + 1)
+            j = min(t + n, k + 1)
             done = d[k] if j == k + 1 else 0.0
             want.append((*s[t], *ns[j - 1], c[t:j].sum(), done))
         start = k + 1
-    for t in range(start, len(d) - 4):  # the unfinished last episode: full windows only
-        want.append((*s[t], *ns[t + 4], c[t : t + 5].sum(), 0.0))
-    s5, ns5, c5, d5 = _rows(five.ivf)
-    got = [(*a, *b, x, y) for a, b, x, y in zip(s5, ns5, c5, d5)]
+    for t in range(start, len(d) - n + 1):  # the unfinished last episode: full windows only
+        want.append((*s[t], *ns[t + n - 1], c[t : t + n].sum(), 0.0))
+    sn, nsn, cn, dn = _rows(multi.ivf)
+    got = [(*a, *b, x, y) for a, b, x, y in zip(sn, nsn, cn, dn)]
     assert sorted(got) == sorted(want)  # windows still open at the end are not stored
-    assert five.ivf.size == len(want) > 1000 and c.sum() > 0  # some successes to sum
-    span = np.rint((s5[:, -1] - ns5[:, -1]) * 6)  # time_left is the last key: steps s -> s'
-    assert set(span.tolist()) == {1.0, 2.0, 3.0, 4.0, 5.0}
+    assert multi.ivf.size == len(want) > 1000 and c.sum() > 0  # some successes to sum
+    span = np.rint((sn[:, -1] - nsn[:, -1]) * 6)  # time_left is the last key: steps s -> s'
+    assert set(span.tolist()) == set(range(1, n + 1))
 
 
 def test_ivf_callback_n_step_needs_gamma_1() -> None:
     env = gym.make("InitSet-FourRooms-Symbolic-v0", horizon=6)
     model = DQN("MultiInputPolicy", env, learning_starts=1000, seed=0)
-    with pytest.raises(ValueError, match=r"n_step=3\) needs the IVF's gamma 1"):
-        model.learn(10, callback=IVFCallback(n_step=3, ivf_kwargs={"gamma": 0.99}))
+    for n in (2, 3):
+        with pytest.raises(ValueError, match=rf"n_step={n}\) needs the IVF's gamma 1"):
+            model.learn(10, callback=IVFCallback(n_step=n, ivf_kwargs={"gamma": 0.99}))
     with pytest.raises(ValueError, match="n_step must be a positive int, got 0"):
         IVFCallback(n_step=0)

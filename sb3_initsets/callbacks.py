@@ -413,10 +413,7 @@ class IVFCallback(_OptionCallback):
         """Save the IVF (networks, optimizer, replay, counters) to ``path``."""
         if self.ivf is None:
             raise RuntimeError("IVFCallback has no IVF yet: it is built when learn() starts")
-        d = os.path.dirname(os.fspath(path))
-        if d:
-            os.makedirs(d, exist_ok=True)
-        self.ivf.save(path)
+        self.ivf.save(path)  # creates the missing folders of path
 
 
 class InitiationClassifierCallback(_OptionCallback):
@@ -620,9 +617,7 @@ class InitiationClassifierCallback(_OptionCallback):
             self.save(self.save_path)
 
     def save(self, path: str | os.PathLike) -> None:
-        d = os.path.dirname(os.fspath(path))
-        if d:
-            os.makedirs(d, exist_ok=True)
+        """Save every classifier (with its examples) and the rollout count to ``path``."""
         save(
             path,
             {

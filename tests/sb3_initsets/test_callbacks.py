@@ -1012,3 +1012,19 @@ def test_spaces_that_cannot_be_compared_are_compared_by_repr():
 
     a, b, c = (Odd(0, 1, shape, np.float32) for shape in ((2,), (2,), (3,)))
     assert _same_space(a, b) and not _same_space(a, c)
+
+
+def test_greedy_policy_of_a_stochastic_policy_is_its_mean_action():
+    env = DummyVecEnv([lambda: make_point_mass(goal_tolerance=0.5)])
+    model = SAC("MultiInputPolicy", env, learning_starts=10_000, buffer_size=100, seed=0)
+    cb = IVFCallback()
+    cb.init_callback(model)
+    obs = env.reset()
+    batch = {k: np.repeat(v, 8, axis=0) for k, v in obs.items()}
+    state = {k: batch[k] for k in ("observation", "achieved_goal")}
+    got = [cb.greedy_policy(state, batch["desired_goal"]).cpu().numpy() for _ in range(2)]
+    with th.no_grad():
+        d = {k: th.as_tensor(v) for k, v in batch.items()}
+        want = model.policy._predict(d, deterministic=True).numpy()
+    np.testing.assert_array_equal(got[0], want)
+    np.testing.assert_array_equal(got[1], want)  # the same at every call: no sampled noise

@@ -54,7 +54,9 @@ class RobosuiteState:
 
 
 def robosuite_env(env: Any) -> Any:
-    """The robosuite env inside ``env``: itself, ``env.unwrapped.sim_env`` or robosuite's GymWrapper."""
+    """The robosuite env inside ``env``: itself, or found through ``.unwrapped`` (gymnasium
+    wrappers, robosuite's own wrappers and its GymWrapper), then ``.sim_env`` (the manipulation
+    domains) or ``.env`` (any other holder)."""
     # gymnasium envs and robosuite's own wrappers (not gym.Envs, attributes forwarded by
     # __getattr__: writing through one would set the wrapper's attribute) both unwrap
     e = getattr(env, "unwrapped", env)

@@ -549,3 +549,171 @@ def test_priorities_given_as_a_column_are_written_per_row() -> None:
     assert tree is not None
     np.testing.assert_allclose(tree[np.arange(4)], [1.0, 2.0, 3.0, 4.0])
     assert buffer.max_priority == pytest.approx(16.0)
+
+
+# -- found by mutation testing of the whole module (make mutate MUTANTS=prioritized_buffer) -------
+BOX2 = spaces.Box(-1000, 1000, (2,), np.float32)
+DICT2 = spaces.Dict({"observation": BOX2, "desired_goal": spaces.Box(-9, 9, (1,), np.float32)})
+CLASSES = {"box": (PrioritizedReplayBuffer, BOX2), "dict": (DictPrioritizedReplayBuffer, DICT2)}
+
+
+def _obs(kind: str, rows: np.ndarray) -> np.ndarray | dict[str, np.ndarray]:
+    """Observations whose first coordinate is ``rows`` (one per env)."""
+    x = np.stack([rows, np.zeros_like(rows)], axis=-1).astype(np.float32)
+    if kind == "box":
+        return x
+    return {"observation": x, "desired_goal": (rows[:, None] % 3).astype(np.float32)}
+
+
+@pytest.mark.parametrize("kind", list(CLASSES))
+def test_settings_are_checked_with_the_class_name_and_their_ends_accepted(kind) -> None:
+    cls, space = CLASSES[kind]
+    name, a = cls.__name__, spaces.Discrete(2)
+    bad = {
+        "gamma": (1.5, f"{name} gamma must be in [0, 1], got 1.5"),
+        "alpha": (-0.5, f"{name} alpha must be >= 0, got -0.5"),
+        "beta": (1.5, f"{name} beta must be in [0, 1], got 1.5"),
+        "eps": (0.0, f"{name} eps must be > 0, got 0.0"),
+        "n_steps": (2.0, f"{name} n_steps must be an integer >= 1, got 2.0"),
+    }
+    for key, (value, message) in bad.items():
+        with pytest.raises(ValueError, match=re.escape(message)):
+            cls(8, space, a, **{key: value})
+    with pytest.raises(
+        ValueError, match=re.escape(f"{name} n_steps must be an integer >= 1, got True")
+    ):
+        cls(8, space, a, n_steps=True)
+    with pytest.raises(
+        NotImplementedError,
+        match=re.escape(
+            f"{name} does not support optimize_memory_usage=True: n-step windows read "
+            "next_observations of later slots, which the memory-optimised layout overwrites"
+        ),
+    ):
+        cls(8, space, a, optimize_memory_usage=True)
+    for ends in (dict(gamma=0.0, alpha=0.0, beta=0.0), dict(gamma=1.0, beta=1.0, eps=1e-12)):
+        buffer = cls(8, space, a, **ends)
+        assert all(getattr(buffer, k) == v for k, v in ends.items())
+
+
+@pytest.mark.parametrize("kind", list(CLASSES))
+def test_defaults_and_sb3_arguments_reach_the_buffer(kind) -> None:
+    cls, space = CLASSES[kind]
+    buffer = cls(8, space, spaces.Discrete(2))
+    assert (buffer.n_steps, buffer.gamma, buffer.alpha, buffer.beta, buffer.eps) == (
+        1, 0.99, 0.5, 0.4, 1e-6,
+    )  # fmt: skip
+    assert buffer.tree is not None and buffer.handle_timeout_termination
+    other = cls(9, space, spaces.Discrete(2), n_envs=3, handle_timeout_termination=False)
+    assert other.n_envs == 3 and not other.handle_timeout_termination
+    assert other.rewards.shape == (3, 3)  # SB3 splits the capacity between the envs
+
+
+@pytest.mark.parametrize("kind", list(CLASSES))
+def test_a_timeout_ends_an_episode_when_timeouts_are_not_handled(kind) -> None:
+    # handle_timeout_termination=False: SB3 stores a cut-off as a termination (done = 1)
+    cls, space = CLASSES[kind]
+    for handled, done in ((True, 0.0), (False, 1.0)):
+        buffer = cls(8, space, spaces.Discrete(2), handle_timeout_termination=handled)
+        o = _obs(kind, np.array([0.0]))
+        buffer.add(
+            o, o, np.array([1]), np.array([1.0]), np.array([True]), [{"TimeLimit.truncated": True}]
+        )
+        assert buffer.sample(4, beta=0.4).dones.flatten().tolist() == [done] * 4
+
+
+@pytest.mark.parametrize("kind", list(CLASSES))
+def test_a_batch_holds_each_slots_own_action_and_its_weight_and_index(kind) -> None:
+    cls, space = CLASSES[kind]
+    buffer = cls(16, space, spaces.Discrete(5), n_envs=2, alpha=1.0, eps=1e-12)
+    for t in range(6):  # slot (t, e) stores observation 10 t + e and action (t + e) % 5
+        rows = np.array([10.0 * t, 10.0 * t + 1])
+        actions = np.array([t % 5, (t + 1) % 5])
+        buffer.add(
+            _obs(kind, rows), _obs(kind, rows + 1000), actions, np.zeros(2), np.zeros(2), [{}, {}]
+        )
+    buffer.update_priorities(np.arange(12), np.arange(1.0, 13.0))
+    np.random.seed(0)  # noqa: NPY002
+    batch = buffer.sample(64, beta=1.0)
+    x = (batch.observations["observation"] if kind == "dict" else batch.observations)[:, 0]
+    t, e = (x.numpy() // 10).astype(int), (x.numpy() % 10).astype(int)
+    np.testing.assert_array_equal(batch.indices, 2 * t + e)  # flat index = step * n_envs + env
+    np.testing.assert_array_equal(batch.actions.flatten().numpy(), (t + e) % 5)
+    p = (batch.indices + 1.0) / np.arange(1.0, 13.0).sum()  # priority proportional to index + 1
+    w = (12 * p) ** -1.0
+    np.testing.assert_allclose(batch.weights.numpy(), w / (12 * (1 / 78)) ** -1.0, rtol=1e-5)
+
+
+@pytest.mark.parametrize("kind", list(CLASSES))
+def test_a_direct_get_samples_call_fills_env_weights_and_indices(kind) -> None:
+    # SB3's own uniform path calls _get_samples(batch_inds, env) without the rest
+    cls, space = CLASSES[kind]
+    buffer = cls(16, space, spaces.Discrete(2), n_envs=3)
+    for t in range(5):
+        rows = 10.0 * t + np.arange(3)
+        buffer.add(
+            _obs(kind, rows), _obs(kind, rows), np.zeros(3), np.zeros(3), np.zeros(3), [{}] * 3
+        )
+    np.random.seed(1)  # noqa: NPY002
+    steps = np.array([0, 1, 2, 3, 4, 4, 3, 2])
+    batch = buffer._get_samples(steps)
+    x = (batch.observations["observation"] if kind == "dict" else batch.observations)[:, 0].numpy()
+    envs = (x % 10).astype(int)
+    np.testing.assert_array_equal(x // 10, steps)
+    assert set(envs.tolist()) > {0} and set(envs.tolist()) <= {0, 1, 2}  # random envs, in range
+    np.testing.assert_array_equal(batch.indices, 3 * steps + envs)
+    np.testing.assert_array_equal(batch.weights.numpy(), np.ones(8, np.float32))
+
+
+def test_dict_batches_are_normalized_by_vecnormalize() -> None:
+    class DictEnv(gym.Env):
+        observation_space, action_space = DICT2, spaces.Discrete(2)
+
+        def reset(self, *, seed=None, options=None):
+            return {k: np.zeros(s.shape, np.float32) for k, s in DICT2.items()}, {}
+
+        def step(self, action):
+            return self.reset()[0], 0.0, False, False, {}
+
+    venv = VecNormalize(
+        DummyVecEnv([DictEnv]), training=False, clip_obs=1e6, clip_reward=1e6, epsilon=0.0,
+        norm_obs_keys=["observation"],
+    )  # fmt: skip
+    venv.obs_rms["observation"].mean = np.array([1.0, 0.0])
+    venv.obs_rms["observation"].var = np.array([4.0, 1.0])
+    venv.ret_rms.var = np.array(4.0)
+    buffer = DictPrioritizedReplayBuffer(16, DICT2, spaces.Discrete(2), n_steps=3, gamma=GAMMA)
+    _fill(buffer, as_dict=True)
+    transitions, three_step = _episode_table()
+    np.random.seed(0)  # noqa: NPY002
+    batch = buffer.sample(128, env=venv, beta=0.4)
+    for row in range(128):
+        x = batch.observations["observation"][row].tolist()
+        t = round(2 * x[0] + 1)
+        assert x == pytest.approx([(t - 1) / 2, 0.0])
+        ret, _, _, next_t = three_step[t]
+        assert batch.rewards[row, 0].item() == pytest.approx(ret / 2), t
+        assert batch.next_observations["observation"][row, 0].item() == pytest.approx(
+            (next_t + 100 - 1) / 2
+        )
+        assert batch.observations["desired_goal"][row, 0].item() == t % 3  # not normalized
+
+
+def test_reset_forgets_the_largest_priority() -> None:
+    buffer = _small_buffer(alpha=1.0)
+    buffer.update_priorities(np.arange(4), np.array([5.0, 6.0, 7.0, 8.0]))
+    assert buffer.max_priority == pytest.approx(8.0)
+    buffer.reset()
+    assert buffer.max_priority == 1.0
+    obs = np.zeros((1, 1), np.float32)
+    buffer.add(obs, obs, np.array([0]), np.array([0.0]), np.array([False]), [{}])
+    buffer.sample(1, beta=0.4)  # new priorities are written when a batch is drawn
+    assert buffer.tree[np.array([0])][0] == pytest.approx(1.0)
+
+
+def test_tensors_of_a_batch_share_the_arrays_memory() -> None:
+    buffer = _small_buffer()
+    a = np.arange(4, dtype=np.float32)
+    t = buffer._as_tensor(a)
+    a[0] = 7.0
+    assert t.tolist() == [7.0, 1.0, 2.0, 3.0] and t.dtype == th.float32

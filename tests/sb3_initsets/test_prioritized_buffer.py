@@ -384,7 +384,13 @@ def test_buffer_errors() -> None:
     ):
         PrioritizedReplayBuffer(8, box, action, optimize_memory_usage=True)
     dict_space = spaces.Dict({"observation": box})
-    with pytest.raises(TypeError, match=re.escape("use DictPrioritizedReplayBuffer")):
+    with pytest.raises(
+        TypeError,
+        match=re.escape(
+            f"PrioritizedReplayBuffer does not take Dict observations, got {dict_space}; "
+            "use DictPrioritizedReplayBuffer"
+        ),
+    ):
         PrioritizedReplayBuffer(8, dict_space, action)
     with pytest.raises(
         TypeError,
@@ -662,6 +668,7 @@ def test_a_direct_get_samples_call_fills_env_weights_and_indices(kind) -> None:
     np.testing.assert_array_equal(x // 10, steps)
     assert set(envs.tolist()) > {0} and set(envs.tolist()) <= {0, 1, 2}  # random envs, in range
     np.testing.assert_array_equal(batch.indices, 3 * steps + envs)
+    assert batch.weights.dtype == th.float32 and batch.weights.shape == (8,)
     np.testing.assert_array_equal(batch.weights.numpy(), np.ones(8, np.float32))
 
 

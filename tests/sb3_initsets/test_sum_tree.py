@@ -54,7 +54,7 @@ def test_the_tree_has_the_fewest_levels_that_hold_its_capacity():
         tree = SumTree(capacity, branching)
         assert tree.depth == depth, (capacity, branching)
         for levels in (tree._sums, tree._mins):
-            assert [level.size for level in levels] == [branching**l for l in range(depth + 1)]
+            assert [level.size for level in levels] == [branching**k for k in range(depth + 1)]
 
 
 def test_only_integer_sizes_are_accepted_and_the_bad_value_is_quoted():

@@ -343,3 +343,81 @@ def test_settings_reach_the_sb3_model(view, agent) -> None:
             policy(view, agent, **{name: 0})
     with pytest.raises(TypeError, match="continuous-action domains are for the skill-chaining"):
         GoalPolicy(view.observation_space, gym.spaces.Box(-1, 1, (2,)), d.goal_reached, agent=agent)
+
+
+# -- found by mutation testing (docs/testing.md): the schedule, beta, the loss, the replay's end --
+def _schedule_reference(chunks, update_every, target_every, learning_starts):
+    """A per-transition loop: an update at every update_every-th transition once the replay
+    holds learning_starts, and a target copy after the update that passes a multiple of
+    target_every. Returns (updates per chunk, number of updates done at each copy)."""
+    t, n_updates, per_chunk, copies = 0, 0, [], []
+    for n in chunks:
+        done = 0
+        for _ in range(n):
+            t += 1
+            if t >= learning_starts and t % update_every == 0:
+                n_updates += 1
+                done += 1
+                if t // target_every > (t - update_every) // target_every:
+                    copies.append(n_updates)
+        per_chunk.append(done)
+    return per_chunk, copies
+
+
+@pytest.mark.parametrize("target_every", [12, 10])  # a multiple of update_every, and not
+def test_on_appended_follows_a_per_transition_schedule(view, target_every) -> None:
+    p = policy(view, "rainbow", learning_starts=10, update_every=4, beta_anneal_updates=6,
+               target_update_transitions=target_every)  # fmt: skip
+    calls, copies, size = [], [], [0]
+    beta0 = p.model.prioritized_replay_beta0
+
+    def train(gradient_steps, batch_size):
+        calls.append((gradient_steps, p.model._current_progress_remaining))
+        p.model.logger.record("train/loss", float(len(calls)))  # loss i of segment i
+
+    p.model.train = train
+    p.copy_target = lambda: copies.append(p.n_updates)
+    p.replay_size = lambda: size[0]
+    chunks = [3, 5, 1, 9, 4, 13, 2, 7, 8]
+    want_steps, want_copies = _schedule_reference(chunks, 4, target_every, 10)
+    for n, want in zip(chunks, want_steps):
+        start, n_calls, updates_before = len(calls), len(calls), p.n_updates
+        size[0] += n
+        out = p.on_appended(n)
+        seg = calls[start:]
+        assert sum(s for s, _ in seg) == want == int(out.get("policy_updates", 0))
+        if want:
+            losses = np.arange(n_calls + 1, len(calls) + 1, dtype=float)
+            weights = np.array([s for s, _ in seg], float)
+            assert out["policy_loss"] == pytest.approx((losses * weights).sum() / want)
+        else:
+            assert out == {}
+        done = updates_before
+        for s, remaining in seg:  # beta anneals with the updates done before each segment
+            assert remaining == pytest.approx(1.0 - min(1.0, done / 6))
+            assert p.model.beta_schedule(remaining) == pytest.approx(
+                beta0 + (1 - beta0) * min(1.0, done / 6)
+            )
+            done += s
+    assert copies == want_copies and len(copies) >= 3 and p.n_appended == sum(chunks)
+
+
+def test_episodes_wrap_around_the_end_of_the_replay(view) -> None:
+    p = policy(view, "rainbow", buffer_size=10, her="none", learning_starts=1000)
+    buf = p.model.replay_buffer
+    cells = [
+        [(1, 1), (1, 2), (1, 3), (1, 4), (1, 5), (1, 6)],
+        [(2, 1), (2, 2), (2, 3), (2, 4), (2, 5), (2, 6)],
+    ]
+    trs = [make_traj(c, (8, 8), terminated=False) for c in cells]  # 5 transitions each
+    p.add(trs)  # exactly 10: the replay is full, the next write goes to slot 0
+    assert buf.full and buf.pos == 0
+    third = make_traj([(3, 1), (3, 2), (3, 3), (3, 4)], (8, 8), terminated=True)  # 3
+    p.add([third])
+    assert buf.full and buf.pos == 3
+    x = buf.observations["observation"][:, 0, 0] * 18  # the cell's first coordinate
+    np.testing.assert_allclose(x, [3, 3, 3, 1, 1, 2, 2, 2, 2, 2], atol=1e-5)
+    np.testing.assert_array_equal(buf.dones[:3, 0], [0, 0, 1])  # the terminated third episode
+    small = policy(view, "rainbow", buffer_size=10, her="none", learning_starts=1000)
+    small.add([trs[0]])  # 5 of 10: not full
+    assert not small.model.replay_buffer.full and small.model.replay_buffer.pos == 5

@@ -429,15 +429,17 @@ class GoalPolicy:
 
 
 class _SpacesEnv(gym.Env):
-    """A placeholder env carrying only spaces: SB3 needs one to build the algorithm."""
+    """A placeholder env carrying only spaces: SB3 needs one to build the algorithm. GoalPolicy
+    never calls ``model.learn`` (it trains from the rollouts it is given), so nothing steps it."""
+
+    _WHY = "GoalPolicy's placeholder env only carries spaces; train with add() and on_appended()"
 
     def __init__(self, observation_space: gym.Space, action_space: gym.Space) -> None:
         self.observation_space = observation_space
         self.action_space = action_space
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        return self.observation_space.sample(), {}
+        raise NotImplementedError(self._WHY)
 
     def step(self, action):
-        return self.observation_space.sample(), 0.0, True, False, {}
+        raise NotImplementedError(self._WHY)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -421,3 +423,82 @@ def test_episodes_wrap_around_the_end_of_the_replay(view) -> None:
     small = policy(view, "rainbow", buffer_size=10, her="none", learning_starts=1000)
     small.add([trs[0]])  # 5 of 10: not full
     assert not small.model.replay_buffer.full and small.model.replay_buffer.pos == 5
+
+
+@pytest.mark.parametrize("agent", ["dqn", "rainbow"])
+def test_defaults_are_the_reference_settings_and_the_logger_is_quiet(view, agent) -> None:
+    d = view.unwrapped
+    p = GoalPolicy(view.observation_space, view.action_space, d.goal_reached, agent=agent)
+    assert (p.update_every, p.learning_starts, p.target_update_transitions) == (4, 1024, 32_000)
+    assert (p.batch_size, p.beta_anneal_updates, p.her) == (32, 125_000, "final")
+    m = p.model
+    assert (m.buffer_size, m.learning_rate, m.gamma, m.seed) == (300_000, 1e-4, 0.99, 0)
+    assert m.policy.optimizer.param_groups[0]["eps"] == 1.5e-4
+    assert m.logger.output_formats == []  # nothing printed while it trains
+    if agent == "rainbow":
+        assert m.policy.optimizer.defaults["fused"] is True
+    with pytest.raises(NotImplementedError, match="only carries spaces"):
+        m.get_env().reset()  # nothing steps the placeholder env
+
+
+def test_the_seed_seeds_the_networks_and_the_exploration(view) -> None:
+    a, b, c = (policy(view, "dqn", **kw) for kw in ({}, {"seed": 0}, {"seed": 1}))
+    obs = {
+        "observation": np.random.default_rng(0).random((64, 3)).astype(np.float32),
+        "desired_goal": np.random.default_rng(1).random((64, 2)).astype(np.float32),
+    }
+    for p, q in zip(a.model.q_net.parameters(), b.model.q_net.parameters()):
+        assert th.equal(p, q)  # the default seed is 0
+    assert not all(
+        th.equal(p, q) for p, q in zip(a.model.q_net.parameters(), c.model.q_net.parameters())
+    )
+    acts = [[x.act(obs) for _ in range(3)] for x in (a, b)]  # epsilon 1: the driver's own rng
+    for u, v in zip(*acts):
+        np.testing.assert_array_equal(u, v)
+    assert len(set(acts[0][0].tolist())) > 1
+
+
+def test_settings_of_one_are_accepted_and_goal_image_needs_an_hwc_uint8_image(view) -> None:
+    p = policy(view, "dqn", update_every=1, target_update_transitions=1, batch_size=1)
+    assert (p.update_every, p.target_update_transitions, p.batch_size) == (1, 1, 1)
+    for img in (
+        gym.spaces.Box(0, 255, (5, 5), np.uint8),
+        gym.spaces.Box(0, 1, (5, 5, 1), np.float32),
+    ):
+        space = gym.spaces.Dict(
+            {"observation": img, "achieved_goal": view.observation_space["achieved_goal"],
+             "desired_goal": view.observation_space["desired_goal"]}
+        )  # fmt: skip
+        with pytest.raises(
+            ValueError,
+            match=re.escape(f"goal_image needs an HxWxC uint8 image observation, got {img}"),
+        ):
+            GoalPolicy(space, view.action_space, None, goal_image=lambda g: g)
+
+
+def test_act_on_takes_float64_goals(view) -> None:
+    p = policy(view, "rainbow", noisy=False)
+    obs = np.random.default_rng(2).random((16, 3)).astype(np.float32)
+    goals = np.random.default_rng(3).random((16, 2))
+    np.testing.assert_array_equal(p.act_on(obs, goals), p.act_on(obs, goals.astype(np.float32)))
+
+
+def test_add_skips_empty_trajectories_and_stores_each_steps_observation(view) -> None:
+    p = policy(view, "rainbow", her="none")
+    empty = make_traj([(1, 1)], (5, 5), terminated=False)  # one state: no transition
+    a = make_traj([(1, 1), (2, 1), (3, 1), (4, 1)], (5, 5), terminated=False)
+    assert len(empty) == 0 and p.add([empty, a]) == 3  # the empty one does not stop the rest
+    buf = p.model.replay_buffer
+    np.testing.assert_allclose(
+        buf.observations["observation"][:3, 0], a.observations["observation"][:-1]
+    )
+    np.testing.assert_allclose(
+        buf.next_observations["observation"][:3, 0], a.observations["observation"][1:]
+    )
+
+
+def test_match_layout_leaves_a_cubic_image_in_the_right_layout_alone() -> None:
+    # 3 x 3 x 3: each transpose has the shape of the original, so only the shape test can tell
+    space = gym.spaces.Dict({"img": gym.spaces.Box(0, 255, (3, 3, 3), np.uint8)})
+    x = np.arange(2 * 27, dtype=np.uint8).reshape(2, 3, 3, 3)
+    assert match_layout({"img": x}, space)["img"] is x

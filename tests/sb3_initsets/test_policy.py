@@ -366,10 +366,16 @@ def _schedule_reference(chunks, update_every, target_every, learning_starts):
     return per_chunk, copies
 
 
-@pytest.mark.parametrize("target_every", [12, 10])  # a multiple of update_every, and not
-def test_on_appended_follows_a_per_transition_schedule(view, target_every) -> None:
-    p = policy(view, "rainbow", learning_starts=10, update_every=4, beta_anneal_updates=6,
-               target_update_transitions=target_every)  # fmt: skip
+# copies every 12 (a multiple of update_every) or 10 (not); learning_starts 9 (the chunk 5 -> 12
+# crosses it past a multiple of 4) or 12 (a chunk ends exactly on it); annealing over 1 update
+@pytest.mark.parametrize(
+    ("target_every", "learning_starts", "anneal"), [(12, 10, 6), (10, 9, 1), (12, 12, 6)]
+)
+def test_on_appended_follows_a_per_transition_schedule(
+    view, target_every, learning_starts, anneal
+) -> None:
+    p = policy(view, "rainbow", learning_starts=learning_starts, update_every=4,
+               beta_anneal_updates=anneal, target_update_transitions=target_every)  # fmt: skip
     calls, copies, size = [], [], [0]
     beta0 = p.model.prioritized_replay_beta0
 
@@ -380,8 +386,8 @@ def test_on_appended_follows_a_per_transition_schedule(view, target_every) -> No
     p.model.train = train
     p.copy_target = lambda: copies.append(p.n_updates)
     p.replay_size = lambda: size[0]
-    chunks = [3, 5, 1, 9, 4, 13, 2, 7, 8]
-    want_steps, want_copies = _schedule_reference(chunks, 4, target_every, 10)
+    chunks = [3, 2, 7, 1, 9, 4, 13, 2, 7, 8]
+    want_steps, want_copies = _schedule_reference(chunks, 4, target_every, learning_starts)
     for n, want in zip(chunks, want_steps):
         start, n_calls, updates_before = len(calls), len(calls), p.n_updates
         size[0] += n
@@ -396,9 +402,9 @@ def test_on_appended_follows_a_per_transition_schedule(view, target_every) -> No
             assert out == {}
         done = updates_before
         for s, remaining in seg:  # beta anneals with the updates done before each segment
-            assert remaining == pytest.approx(1.0 - min(1.0, done / 6))
+            assert remaining == pytest.approx(1.0 - min(1.0, done / anneal))
             assert p.model.beta_schedule(remaining) == pytest.approx(
-                beta0 + (1 - beta0) * min(1.0, done / 6)
+                beta0 + (1 - beta0) * min(1.0, done / anneal)
             )
             done += s
     assert copies == want_copies and len(copies) >= 3 and p.n_appended == sum(chunks)
@@ -437,8 +443,10 @@ def test_defaults_are_the_reference_settings_and_the_logger_is_quiet(view, agent
     assert m.logger.output_formats == []  # nothing printed while it trains
     if agent == "rainbow":
         assert m.policy.optimizer.defaults["fused"] is True
-    with pytest.raises(NotImplementedError, match="only carries spaces"):
-        m.get_env().reset()  # nothing steps the placeholder env
+    env = m.get_env().envs[0]
+    for call in (env.reset, lambda: env.step(0)):  # nothing steps the placeholder env
+        with pytest.raises(NotImplementedError, match="only carries spaces; train with add()"):
+            call()
 
 
 def test_the_seed_seeds_the_networks_and_the_exploration(view) -> None:
@@ -502,3 +510,15 @@ def test_match_layout_leaves_a_cubic_image_in_the_right_layout_alone() -> None:
     space = gym.spaces.Dict({"img": gym.spaces.Box(0, 255, (3, 3, 3), np.uint8)})
     x = np.arange(2 * 27, dtype=np.uint8).reshape(2, 3, 3, 3)
     assert match_layout({"img": x}, space)["img"] is x
+
+
+def test_an_episode_may_fill_the_replay_but_not_exceed_it(view) -> None:
+    p = policy(view, "rainbow", buffer_size=5, her="none", learning_starts=1000)
+    cells = [(1, y) for y in range(1, 7)]  # 5 transitions
+    assert p.add([make_traj(cells, (8, 8), terminated=False)]) == 5
+    assert p.model.replay_buffer.full
+    longer = make_traj([(1, y) for y in range(1, 8)], (8, 8), terminated=False)  # 6
+    with pytest.raises(
+        ValueError, match=re.escape("an episode of 6 transitions exceeds the replay (5)")
+    ):
+        p.add([longer])

@@ -91,10 +91,6 @@ def test_errors(env: DoorEnv) -> None:
 
 
 # -- found by mutation testing (docs/testing.md) --------------------------------------------
-def _eef(rs) -> np.ndarray:
-    return rs.sim.data.site_xpos[rs.robots[0].eef_site_id["right"]].copy()
-
-
 def test_restore_through_a_robosuite_wrapper_reaches_the_env_itself(env: DoorEnv) -> None:
     # robosuite's Wrapper is no gym.Env and forwards attributes: the step counter and the done
     # flag must be written on the env inside, not on the wrapper (they once were)
@@ -151,7 +147,7 @@ def test_a_second_restore_without_a_step_refreshes_the_controller(env: DoorEnv) 
     backend.restore(env, a)
     backend.restore(env, b)
     arm = rs.robots[0].part_controllers["right"]
-    np.testing.assert_allclose(arm.ref_pos, _eef(rs), atol=1e-9)
+    np.testing.assert_allclose(arm.ref_pos, rs.sim.data.site_xpos[env._eef_site], atol=1e-9)
     np.testing.assert_allclose(arm.joint_pos, rs.sim.data.qpos[:7], atol=1e-12)
 
 

@@ -68,11 +68,13 @@ class Capture(KVWriter):
 
     def __init__(self) -> None:
         self.records: list[dict[str, Any]] = []
+        self.excluded: list[dict[str, Any]] = []  # per record: the outputs each key skips
 
     def write(
         self, key_values: dict[str, Any], key_excluded: dict[str, Any], step: int = 0
     ) -> None:
         self.records.append(dict(key_values))
+        self.excluded.append(dict(key_excluded))
 
 
 class GoalImageEnv(gym.Env):
@@ -463,16 +465,6 @@ def test_learns_cartpole() -> None:
 
 
 # -- found by mutation testing of the whole module (make mutate MUTANTS=rainbow) ------------------
-class CaptureExcluded(KVWriter):
-    """Keeps each dumped record with the outputs it is excluded from."""
-
-    def __init__(self) -> None:
-        self.records: list[tuple[dict[str, Any], dict[str, Any]]] = []
-
-    def write(self, key_values, key_excluded, step: int = 0) -> None:
-        self.records.append((dict(key_values), dict(key_excluded)))
-
-
 def _filled(**kw: Any) -> RainbowDQN:
     """A tiny model whose replay holds 100 CartPole steps (learn: no gradient step yet)."""
     cfg = {**TINY, "learning_starts": 1_000, **kw}
@@ -536,12 +528,12 @@ def test_predict_is_epsilon_greedy_by_default_for_every_observation_shape() -> N
 
 def test_train_logs_its_update_count_loss_and_beta_and_keeps_them_off_tensorboard() -> None:
     model = _filled(**ALL_ON)
-    capture = CaptureExcluded()
+    capture = Capture()
     model.set_logger(Logger(None, [capture]))
     model.train(3, batch_size=8)
     model.train(2, batch_size=8)
     model.logger.dump(0)
-    values, excluded = capture.records[-1]
+    values, excluded = capture.records[-1], capture.excluded[-1]
     assert model._n_updates == 5 and values["train/n_updates"] == 5
     assert excluded["train/n_updates"] == ("tensorboard",)
     assert np.isfinite(values["train/loss"]) and values["train/prioritized_beta"] == pytest.approx(
@@ -549,7 +541,7 @@ def test_train_logs_its_update_count_loss_and_beta_and_keeps_them_off_tensorboar
     )
     model.train(0, batch_size=8)  # no step: the loss is undefined, not an error
     model.logger.dump(0)
-    values, _ = capture.records[-1]
+    values = capture.records[-1]
     assert np.isnan(values["train/loss"]) and values["train/n_updates"] == 5
 
 
